@@ -1,0 +1,68 @@
+"""The batched-environment interface every task implements.
+
+All tensors live on ``env.device`` and carry a leading ``[members, envs]``
+pair of dimensions: member k (one seed of a stacked group) owns its own
+environments and its own random stream, so member k of a K-member env behaves
+exactly like a 1-member env built with the same seed.
+
+Auto-reset: when an environment's episode ends (terminated or truncated), the
+observation returned by ``step`` for it is already the first observation of its
+next episode; the final observation of the ended episode is kept in
+``env.final_obs`` (valid in the rows whose flags were set). This is equivalent
+to Isaac Gym's "report done, reset on the next step" for PPO, where time-outs
+are terminal (SPEC §3).
+"""
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import torch
+
+
+@runtime_checkable
+class BatchedEnv(Protocol):
+    members: int
+    """K, the number of stacked members (seeds)."""
+    envs: int
+    """N, environments per member."""
+    obs_dim: int
+    act_dim: int
+    max_episode_steps: int
+    device: torch.device
+    final_obs: torch.Tensor
+    """[members, envs, obs_dim]: last observation of each env's most recent episode."""
+
+    def reset(self) -> torch.Tensor:
+        """Reset every environment. Returns obs: [members, envs, obs_dim]."""
+        ...
+
+    def step(
+        self, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Advance one control step.
+
+        actions: [members, envs, act_dim], unclipped; the env clips to [-1, 1].
+        Returns (obs [M, N, obs_dim], reward [M, N], terminated [M, N] bool,
+        truncated [M, N] bool), with auto-reset as described in the module doc.
+        """
+        ...
+
+
+def member_generators(seeds: list[int], device: torch.device | str, salt: int) -> list[torch.Generator]:
+    """One torch.Generator per member, seeded from (seed, salt) so that the
+    environment's and the network's streams of one member are independent."""
+    gens = []
+    for s in seeds:
+        g = torch.Generator(device=device)
+        g.manual_seed(int(s) * 1_000_003 + salt)
+        gens.append(g)
+    return gens
+
+
+def uniform(gens: list[torch.Generator], shape: tuple[int, ...], low: float, high: float,
+            device: torch.device | str) -> torch.Tensor:
+    """[members, *shape] uniform draws, member k from its own generator."""
+    out = torch.empty((len(gens), *shape), device=device)
+    for k, g in enumerate(gens):
+        out[k].uniform_(low, high, generator=g)
+    return out

@@ -1,0 +1,157 @@
+"""The plain specification of one training job: a group of K seeds of one
+(task, network type, topology).
+
+`runners` knows nothing of Hydra: the sweep (or a user, or a test) builds a
+:class:`RunSpec` from a plain dict with :meth:`RunSpec.from_dict`, and
+:func:`runners.run_group` trains it. Defaults here are the Cartpole values of
+SPEC §3 / paper Table 1; the YAML under ``conf/`` carries the per-task numbers
+with their table citations.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+NETS = ("ann", "snn", "popsan")
+SURROGATES = ("rectangular", "polynomial", "sigmoid", "gaussian")
+RESETS = ("hard", "soft")
+
+
+@dataclass
+class PPOConfig:
+    """PPO settings with skrl 1.4 semantics (SPEC §3)."""
+
+    envs: int = 512
+    """Training environments per member (>= 1)."""
+    rollouts: int = 16
+    """Environment steps per member per update (rollout length, >= 1)."""
+    updates: int = 100
+    """Number of PPO updates (training length = envs * rollouts * updates)."""
+    learning_epochs: int = 8
+    """Passes over each rollout (>= 1)."""
+    mini_batches: int = 1
+    """Contiguous time-major minibatches per epoch (divides envs * rollouts)."""
+    discount: float = 0.99
+    """Discount factor gamma in [0, 1]."""
+    gae_lambda: float = 0.95
+    """GAE lambda in [0, 1]."""
+    learning_rate: float = 3e-4
+    """Initial Adam learning rate (> 0)."""
+    kl_target: float = 0.008
+    """KL-adaptive LR target: lr/1.5 above 2x, lr*1.5 below 1/2x; 0 disables."""
+    lr_min: float = 1e-6
+    """Lower clamp of the KL-adaptive learning rate."""
+    lr_max: float = 1e-2
+    """Upper clamp of the KL-adaptive learning rate."""
+    grad_norm_clip: float = 1.0
+    """Per-member global gradient-norm clip; 0 disables (Ant)."""
+    ratio_clip: float = 0.2
+    """PPO probability-ratio clip epsilon."""
+    value_clip: float = 0.2
+    """Clip of the predicted value around the stored one; 0 disables."""
+    entropy_scale: float = 0.0
+    """Entropy bonus coefficient."""
+    value_loss_scale: float = 2.0
+    """Coefficient of the value loss."""
+    reward_scale: float = 0.1
+    """Rewards are multiplied by this before GAE (skrl's rewards_shaper)."""
+    scaler_clip: float = 5.0
+    """Clip of the running standard scalers (observations and values)."""
+    bptt: int = 1
+    """Sequence length L for recurrent state at update time; divides rollouts."""
+    eval_envs: int = 0
+    """Evaluation environments per member; 0 means the same as ``envs``."""
+    eval: bool = True
+    """Run the deterministic evaluation phase after training."""
+
+
+@dataclass
+class SNNConfig:
+    """LIF settings of the SNN (SPEC §2, paper Table 1)."""
+
+    decay: float = 0.2
+    """Membrane decay per tick, in [0, 1)."""
+    threshold: float = 0.5
+    """Firing threshold v_thr (> 0)."""
+    surrogate: str = "rectangular"
+    """Surrogate gradient: rectangular | polynomial | sigmoid | gaussian."""
+    width: float = 0.5
+    """Surrogate peak width a (> 0)."""
+    detach_reset: bool = False
+    """Stop the gradient through the reset term (STBP: false)."""
+    reset: str = "hard"
+    """hard: v -> 0 after a spike (paper); soft: subtract the threshold (Eq. 10)."""
+    ticks: int = 1
+    """Network ticks per environment step (>= 1)."""
+
+
+@dataclass
+class PopSANConfig:
+    """PopSAN constants (SPEC §5, Tang et al. 2020)."""
+
+    pop_size: int = 10
+    """Encoder neurons per observation dimension."""
+    mean_range: float = 3.0
+    """Encoder means evenly spaced on [-mean_range, mean_range]."""
+    std: float = 0.3872983346207417
+    """Initial encoder std, sqrt(0.15)."""
+    out_pop: int = 10
+    """Output spiking neurons per action."""
+    ticks: int = 5
+    """Timesteps T per forward."""
+    current_decay: float = 0.5
+    voltage_decay: float = 0.75
+    threshold: float = 0.5
+    critic: list[int] = field(default_factory=lambda: [256, 256])
+    """Hidden widths of the ANN (ReLU) critic."""
+
+
+@dataclass
+class RunSpec:
+    """One job: the same (task, net, topology) trained for several seeds at once."""
+
+    task: str = "cartpole"
+    """Task name, one of ``runners.tasks.TASKS``."""
+    net: str = "ann"
+    """Network type: ann | snn | popsan (tracking: sg | lsg)."""
+    topology: list[int] = field(default_factory=lambda: [64])
+    """Hidden widths, e.g. [256, 128, 64]."""
+    seeds: list[int] = field(default_factory=lambda: [0])
+    """One member per seed, stacked in one process."""
+    device: str = "cpu"
+    """torch device for networks and (torch) environments."""
+    threads: int = 0
+    """torch CPU threads for this process; 0 leaves torch's default."""
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    snn: SNNConfig = field(default_factory=SNNConfig)
+    popsan: PopSANConfig = field(default_factory=PopSANConfig)
+    task_options: dict[str, Any] = field(default_factory=dict)
+    """Task-specific options passed to the task factory (e.g. backend, nthread)."""
+    checkpoint: str = ""
+    """If set, save the trained members' parameters to this torch file."""
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "RunSpec":
+        """Build a spec from a plain (possibly nested) dict; unknown keys raise."""
+        return _from_dict(cls, d, "")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def _from_dict(cls, d: dict[str, Any], prefix: str):
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - set(names))
+    if unknown:
+        raise KeyError(
+            f"unknown key '{prefix}{unknown[0]}'; allowed: {', '.join(sorted(names))}"
+        )
+    kwargs = {}
+    for k, v in d.items():
+        sub = _NESTED.get(names[k].type) if isinstance(names[k].type, str) else None
+        kwargs[k] = _from_dict(sub, v, f"{prefix}{k}.") if sub and isinstance(v, dict) else v
+    return cls(**kwargs)
+
+
+_NESTED = {"PPOConfig": PPOConfig, "SNNConfig": SNNConfig, "PopSANConfig": PopSANConfig}
