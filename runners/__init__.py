@@ -1,0 +1,8 @@
+"""Everything one training job needs: networks, PPO, batched tasks.
+
+Knows nothing of Hydra, the sweep or the analysis; takes a plain spec.
+"""
+from .run import run_group
+from .spec import PopSANConfig, PPOConfig, RunSpec, SNNConfig
+
+__all__ = ["run_group", "RunSpec", "PPOConfig", "SNNConfig", "PopSANConfig"]

@@ -1,0 +1,166 @@
+"""Actor-critic networks with a leading member dimension (SPEC §2).
+
+Every parameter is stacked over K members (one per seed): a weight is
+``[K, in, out]``, a bias ``[K, 1, out]``, and inputs are ``[K, B, in]``, so one
+batched matmul serves all members while their parameters, gradients and
+optimizer states stay separate.
+
+All models share one interface, so PPO never asks which kind it has:
+
+    mean, value, new_state = model(obs, state)
+        obs:   [K, B, obs_dim]   (already scaled)
+        state: [K, B, state_size]  (state_size 0 for stateless models)
+        mean:  [K, B, act_dim]; value: [K, B]; new_state like state
+
+and ``model.log_std`` is the state-independent ``[K, act_dim]`` log-std.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from .spec import SNNConfig
+from .surrogates import spike
+
+
+class StackedLinear(nn.Module):
+    """K independent affine maps. x: [K, B, in] -> [K, B, out].
+
+    Initialised like ``torch.nn.Linear`` (U(-1/sqrt(in), 1/sqrt(in)) for weight
+    and bias), member k from its own generator.
+    """
+
+    def __init__(self, members: int, n_in: int, n_out: int, gens: list[torch.Generator]):
+        super().__init__()
+        bound = 1.0 / math.sqrt(n_in)
+        w = torch.empty(members, n_in, n_out)
+        b = torch.empty(members, 1, n_out)
+        for k, g in enumerate(gens):
+            # Transposed draw so member k's weight equals nn.Linear's [out, in] layout.
+            w[k] = torch.empty(n_out, n_in).uniform_(-bound, bound, generator=g).T
+            b[k, 0].uniform_(-bound, bound, generator=g)
+        self.weight = nn.Parameter(w)
+        self.bias = nn.Parameter(b)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.baddbmm(self.bias, x, self.weight)
+
+
+class LIF(nn.Module):
+    """Discrete-time leaky integrate-and-fire neurons (SPEC §2).
+
+    Hard reset (default, STBP / snnTorch ``reset_mechanism="zero"``):
+        v[t] = decay * v[t-1] * (1 - s[t-1]) + I[t]
+    Soft reset (paper Eq. 10, snnTorch ``"subtract"``):
+        v[t] = decay * v[t-1] - v_thr * s[t-1] + I[t]
+    with s[t] = H(v[t] - v_thr) through the surrogate gradient. ``spiking=False``
+    gives the non-spiking output neuron v[t] = decay * v[t-1] + I[t].
+
+    The layer keeps only the membrane as state; the previous spike is
+    recomputed from it (s[t-1] = H(v[t-1] - v_thr)), with gradient through the
+    reset unless ``detach_reset``.
+    """
+
+    def __init__(self, cfg: SNNConfig, spiking: bool = True):
+        super().__init__()
+        self.cfg = cfg
+        self.spiking = spiking
+
+    def forward(self, current: torch.Tensor, v_prev: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """current, v_prev: [K, B, n] -> (output, v): spikes (or the membrane if
+        non-spiking) and the new membrane, both [K, B, n]."""
+        c = self.cfg
+        if not self.spiking:
+            v = c.decay * v_prev + current
+            return v, v
+        s_prev = spike(v_prev - c.threshold, c.surrogate, c.width)
+        if c.detach_reset:
+            s_prev = s_prev.detach()
+        if c.reset == "hard":
+            v = c.decay * v_prev * (1 - s_prev) + current
+        else:
+            v = c.decay * v_prev - c.threshold * s_prev + current
+        return spike(v - c.threshold, c.surrogate, c.width), v
+
+
+class ActorCritic(nn.Module):
+    """Shared trunk, actor-mean head, critic head, state-independent log-std."""
+
+    state_size: int = 0
+
+    def __init__(self, members: int, obs_dim: int, act_dim: int, topology: list[int],
+                 gens: list[torch.Generator]):
+        super().__init__()
+        if not topology or any(int(w) < 1 for w in topology):
+            raise ValueError(f"topology must be a non-empty list of positive widths, got {topology}")
+        self.members, self.obs_dim, self.act_dim = members, obs_dim, act_dim
+        self.topology = [int(w) for w in topology]
+        sizes = [obs_dim, *self.topology]
+        self.trunk = nn.ModuleList(StackedLinear(members, a, b, gens) for a, b in zip(sizes[:-1], sizes[1:]))
+        self.actor = StackedLinear(members, sizes[-1], act_dim, gens)
+        self.critic = StackedLinear(members, sizes[-1], 1, gens)
+        self.log_std = nn.Parameter(torch.zeros(members, act_dim))
+
+    def n_params(self) -> int:
+        """Weights and biases of trunk and heads plus the log-std, per member (SPEC §1)."""
+        return sum(p[0].numel() for p in self.parameters())
+
+    def initial_state(self, batch: int, device) -> torch.Tensor:
+        """[K, batch, state_size] zeros: the state at the start of an episode."""
+        return torch.zeros(self.members, batch, self.state_size, device=device)
+
+
+class ANN(ActorCritic):
+    """Linear + ELU hidden layers, linear heads. Carries no state."""
+
+    def forward(self, obs: torch.Tensor, state: torch.Tensor):
+        x = obs
+        for layer in self.trunk:
+            x = torch.nn.functional.elu(layer(x))
+        return self.actor(x), self.critic(x).squeeze(-1), state
+
+
+class SNN(ActorCritic):
+    """Linear + LIF hidden layers, Linear + non-spiking LIF heads.
+
+    The (scaled) observation enters as the input current of the first layer.
+    State: the membranes of every layer, concatenated in the order
+    trunk..., actor head, critic head: state_size = sum(topology) + act_dim + 1.
+    With ``ticks`` > 1 the same observation is presented for that many ticks
+    and the heads' membranes after the last tick are the outputs.
+    """
+
+    def __init__(self, members, obs_dim, act_dim, topology, gens, cfg: SNNConfig):
+        super().__init__(members, obs_dim, act_dim, topology, gens)
+        self.cfg = cfg
+        self.lif = LIF(cfg, spiking=True)
+        self.readout = LIF(cfg, spiking=False)
+        self.splits = [*self.topology, act_dim, 1]
+        self.state_size = sum(self.splits)
+
+    def forward(self, obs: torch.Tensor, state: torch.Tensor):
+        vs = list(torch.split(state, self.splits, dim=-1))
+        n = len(self.trunk)
+        for _ in range(self.cfg.ticks):
+            x = obs
+            for i, layer in enumerate(self.trunk):
+                x, vs[i] = self.lif(layer(x), vs[i])
+            mean, vs[n] = self.readout(self.actor(x), vs[n])
+            value, vs[n + 1] = self.readout(self.critic(x), vs[n + 1])
+        return mean, value.squeeze(-1), torch.cat(vs, dim=-1)
+
+
+def build_model(net: str, members: int, obs_dim: int, act_dim: int, topology: list[int],
+                gens: list[torch.Generator], snn: SNNConfig | None = None, popsan=None) -> ActorCritic:
+    """The actor-critic of type ``net`` (ann | snn | popsan) for K members."""
+    if net == "ann":
+        return ANN(members, obs_dim, act_dim, topology, gens)
+    if net == "snn":
+        return SNN(members, obs_dim, act_dim, topology, gens, snn or SNNConfig())
+    if net == "popsan":
+        from .popsan import PopSAN  # the Ant-v4 baseline (SPEC §5)
+
+        return PopSAN(members, obs_dim, act_dim, topology, gens, popsan)
+    raise ValueError(f"unknown net '{net}'; allowed: ann, snn, popsan")

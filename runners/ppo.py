@@ -1,0 +1,324 @@
+"""PPO with skrl 1.4 semantics (SPEC §3), for K stacked members at once.
+
+Shapes: K members, N envs per member, T rollout steps, A action dims, S the
+model's state size (0 for stateless models). Rollout tensors are time-major
+``[T, K, N, ...]``. Every loss is a per-member mean; the total loss is their
+sum, so member k's gradient is exactly its own.
+
+Recurrent state is generic: the model maps (obs, state) -> (mean, value,
+state). The rollout stores the state each step started from; the update
+recomputes sequences of ``bptt`` steps from the stored state at each sequence
+start, resetting where an episode ended inside (bptt = 1: every sample from
+its own stored state). A stateless model just has S = 0.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import torch
+
+from .networks import ActorCritic
+from .optim import MemberAdam, kl_adaptive
+from .scaler import RunningScaler
+from .spec import PPOConfig
+
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
+HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+
+
+def gaussian_log_prob(actions: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
+    """Diagonal Gaussian log-density summed over action dims.
+
+    actions, mean: [K, ..., A]; log_std: [K, A] (already clamped) -> [K, ...].
+    """
+    ls = log_std.view(log_std.shape[0], *([1] * (mean.dim() - 2)), log_std.shape[-1])
+    z = (actions - mean) * torch.exp(-ls)
+    return (-0.5 * z * z - ls - HALF_LOG_2PI).sum(-1)
+
+
+def compute_gae(rewards: torch.Tensor, dones: torch.Tensor, values: torch.Tensor,
+                last_values: torch.Tensor, discount: float, lam: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Generalised advantage estimation, skrl's recursion.
+
+    rewards, dones, values: [T, ...]; last_values: [...] (value of the state
+    after the last step). A_t = r_t - V_t + g (1 - d_t) (V_{t+1} + lam A_{t+1}).
+    Returns (returns = A + V, advantages), both [T, ...], unnormalised.
+    """
+    adv = torch.zeros_like(rewards)
+    running = torch.zeros_like(last_values)
+    not_done = (~dones).to(rewards.dtype)
+    steps = rewards.shape[0]
+    for t in reversed(range(steps)):
+        next_v = values[t + 1] if t < steps - 1 else last_values
+        running = rewards[t] - values[t] + discount * not_done[t] * (next_v + lam * running)
+        adv[t] = running
+    return adv + values, adv
+
+
+def normalize_per_member(x: torch.Tensor) -> torch.Tensor:
+    """x: [T, K, N] -> (x - mean) / (std + 1e-8) with member k's own statistics."""
+    flat = x.transpose(0, 1).reshape(x.shape[1], -1)
+    mean = flat.mean(1).view(1, -1, 1)
+    std = flat.std(1).view(1, -1, 1)
+    return (x - mean) / (std + 1e-8)
+
+
+@dataclass
+class Rollout:
+    """One update's worth of transitions, [T, K, N, ...]."""
+
+    obs: torch.Tensor        # [T, K, N, obs_dim], raw (unscaled)
+    state: torch.Tensor      # [T, K, N, S], model state before each step
+    actions: torch.Tensor    # [T, K, N, A], unclipped
+    log_prob: torch.Tensor   # [T, K, N]
+    values: torch.Tensor     # [T, K, N], denormalised
+    rewards: torch.Tensor    # [T, K, N], scaled by reward_scale
+    dones: torch.Tensor      # [T, K, N] bool, terminated | truncated
+
+
+@dataclass
+class EpisodeTracker:
+    """Raw (unscaled) return and length of the episodes running in each env."""
+
+    ret: torch.Tensor
+    length: torch.Tensor
+    done_return: list = field(default_factory=list)
+    done_length: list = field(default_factory=list)
+    done_mask: list = field(default_factory=list)
+
+    def add(self, reward: torch.Tensor, done: torch.Tensor) -> None:
+        self.ret += reward
+        self.length += 1
+        self.done_return.append(self.ret.clone())
+        self.done_length.append(self.length.clone())
+        self.done_mask.append(done.clone())
+        self.ret = torch.where(done, torch.zeros_like(self.ret), self.ret)
+        self.length = torch.where(done, torch.zeros_like(self.length), self.length)
+
+    def flush(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per-member mean return and length of the episodes finished since the
+        last flush: ([K], [K]), NaN for a member with none."""
+        mask = torch.stack(self.done_mask).float()            # [T, K, N]
+        n = mask.sum((0, 2))
+        ret = (torch.stack(self.done_return) * mask).sum((0, 2)) / n
+        length = (torch.stack(self.done_length) * mask).sum((0, 2)) / n
+        self.done_return, self.done_length, self.done_mask = [], [], []
+        return ret, length
+
+
+class PPO:
+    """The agent: model, scalers, optimizer and per-member learning rates."""
+
+    def __init__(self, model: ActorCritic, cfg: PPOConfig, obs_dim: int, device, gens: list[torch.Generator]):
+        self.model, self.cfg, self.device, self.gens = model, cfg, device, gens
+        k = model.members
+        self.obs_scaler = RunningScaler(k, obs_dim, device, clip=cfg.scaler_clip)
+        self.value_scaler = RunningScaler(k, 1, device, clip=cfg.scaler_clip)
+        self.opt = MemberAdam(list(model.parameters()), torch.full((k,), cfg.learning_rate, device=device))
+        self.active = torch.ones(k, dtype=torch.bool, device=device)
+        self.reasons: list[str | None] = [None] * k
+
+    # -- acting -----------------------------------------------------------
+    def policy(self, obs: torch.Tensor, state: torch.Tensor):
+        """obs: [K, N, obs_dim] raw -> (mean [K,N,A], value [K,N] denormalised, new state)."""
+        mean, value, new_state = self.model(self.obs_scaler.normalize(obs), state)
+        value = self.value_scaler.denormalize(value.unsqueeze(-1)).squeeze(-1)
+        return mean, value, new_state
+
+    def log_std(self) -> torch.Tensor:
+        return self.model.log_std.clamp(LOG_STD_MIN, LOG_STD_MAX)
+
+    def sample(self, mean: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Gaussian actions [K, N, A] (member k's noise from its own stream) and their log-probs [K, N]."""
+        noise = torch.empty_like(mean)
+        for k, g in enumerate(self.gens):
+            noise[k].normal_(generator=g)
+        ls = self.log_std()
+        actions = mean + noise * torch.exp(ls).unsqueeze(1)
+        return actions, gaussian_log_prob(actions, mean, ls)
+
+    @torch.no_grad()
+    def collect(self, env, obs: torch.Tensor, state: torch.Tensor, tracker: EpisodeTracker):
+        """Run T steps. Returns (rollout, next obs, next state)."""
+        cfg = self.cfg
+        buf = {k: [] for k in ("obs", "state", "actions", "log_prob", "values", "rewards", "dones")}
+        for _ in range(cfg.rollouts):
+            mean, value, new_state = self.policy(obs, state)
+            actions, logp = self.sample(mean)
+            # A diverged member stops acting: zero actions keep its envs finite.
+            actions_env = torch.where(self.active.view(-1, 1, 1), actions, torch.zeros_like(actions))
+            next_obs, reward, terminated, truncated = env.step(actions_env)
+            done = terminated | truncated
+            tracker.add(reward, done)
+            for key, val in (("obs", obs), ("state", state), ("actions", actions), ("log_prob", logp),
+                             ("values", value), ("rewards", reward * cfg.reward_scale), ("dones", done)):
+                buf[key].append(val)
+            obs = next_obs
+            state = new_state * (~done).unsqueeze(-1).to(new_state.dtype)
+        roll = Rollout(**{k: torch.stack(v) for k, v in buf.items()})
+        return roll, obs, state
+
+    # -- learning ---------------------------------------------------------
+    def _sequences(self, x: torch.Tensor) -> torch.Tensor:
+        """[T, K, N, ...] -> [L, K, (T/L)*N, ...]: sample j = sequence-major
+        (time-major over sequence starts), so contiguous slices are time-major."""
+        t, k, n = x.shape[:3]
+        seq = self.cfg.bptt
+        rest = x.shape[3:]
+        x = x.reshape(t // seq, seq, k, n, *rest)       # [T/L, L, K, N, ...]
+        x = x.permute(1, 2, 0, 3, *range(4, x.dim()))  # [L, K, T/L, N, ...]
+        return x.reshape(seq, k, (t // seq) * n, *rest)
+
+    def update(self, roll: Rollout, last_obs: torch.Tensor, last_state: torch.Tensor) -> dict[str, torch.Tensor]:
+        """One PPO update on a rollout. Returns per-member metrics, each [K]."""
+        cfg = self.cfg
+        with torch.no_grad():
+            _, last_values, _ = self.policy(last_obs, last_state)
+            returns, adv = compute_gae(roll.rewards, roll.dones, roll.values, last_values,
+                                       cfg.discount, cfg.gae_lambda)
+            adv = normalize_per_member(adv)
+            # skrl order: the value scaler absorbs the values, then the returns.
+            values_n = self._scale_values(roll.values)
+            returns_n = self._scale_values(returns)
+
+        obs = self._sequences(roll.obs)             # [L, K, B, obs]
+        state0 = self._sequences(roll.state)[0]     # [K, B, S]
+        acts = self._sequences(roll.actions)
+        old_logp = self._sequences(roll.log_prob)
+        values_n = self._sequences(values_n)
+        returns_n = self._sequences(returns_n)
+        adv = self._sequences(adv)
+        dones = self._sequences(roll.dones)
+        n_samples = obs.shape[2]
+        if n_samples % cfg.mini_batches:
+            raise ValueError(f"ppo.mini_batches={cfg.mini_batches} must divide the "
+                             f"{n_samples} sequences per rollout")
+        bs = n_samples // cfg.mini_batches
+        k = self.model.members
+        sums = {key: torch.zeros(k, device=self.device) for key in ("policy_loss", "value_loss", "kl")}
+        n_steps = 0
+        for epoch in range(cfg.learning_epochs):
+            epoch_kl = torch.zeros(k, device=self.device)
+            for b in range(cfg.mini_batches):
+                sl = slice(b * bs, (b + 1) * bs)
+                if epoch == 0:
+                    # skrl updates the observation scaler on each minibatch of the first epoch.
+                    self.obs_scaler.update(obs[:, :, sl].transpose(0, 1).reshape(k, -1, obs.shape[-1]))
+                losses = self._loss(obs[:, :, sl], state0[:, sl], dones[:, :, sl], acts[:, :, sl],
+                                    old_logp[:, :, sl], values_n[:, :, sl], returns_n[:, :, sl], adv[:, :, sl])
+                total = losses["policy_loss"] + cfg.value_loss_scale * losses["value_loss"] \
+                    - cfg.entropy_scale * losses["entropy"]
+                finite = torch.isfinite(total.detach())
+                self._diverge(~finite & self.active, "non-finite loss")
+                self.opt.zero_grad()
+                torch.where(finite, total, torch.zeros_like(total)).sum().backward()
+                if cfg.grad_norm_clip > 0:
+                    self.opt.clip_grad_norm(cfg.grad_norm_clip)
+                self.opt.step(self.active)
+                epoch_kl += losses["kl"].detach()
+                for key in sums:
+                    sums[key] += losses[key].detach()
+                n_steps += 1
+            self.opt.lr = kl_adaptive(self.opt.lr, epoch_kl / cfg.mini_batches, cfg.kl_target,
+                                      cfg.lr_min, cfg.lr_max)
+        self._check_params()
+        out = {key: v / n_steps for key, v in sums.items()}
+        out["lr"] = self.opt.lr.clone()
+        return out
+
+    def _scale_values(self, v: torch.Tensor) -> torch.Tensor:
+        """[T, K, N] denormalised -> normalised, after the scaler absorbs them."""
+        per_member = v.permute(1, 0, 2).reshape(v.shape[1], -1, 1)   # [K, T*N, 1]
+        self.value_scaler.update(per_member)
+        return self.value_scaler.normalize(v.permute(1, 0, 2).unsqueeze(-1)).squeeze(-1).permute(1, 0, 2)
+
+    def _loss(self, obs, state, dones, acts, old_logp, values_n, returns_n, adv) -> dict[str, torch.Tensor]:
+        """Losses per member [K] over a minibatch of sequences [L, K, b, ...]."""
+        cfg = self.cfg
+        means, preds = [], []
+        for step in range(obs.shape[0]):
+            mean, value, state = self.model(self.obs_scaler.normalize(obs[step]), state)
+            state = state * (~dones[step]).unsqueeze(-1).to(state.dtype)
+            means.append(mean)
+            preds.append(value)
+        mean, pred = torch.stack(means), torch.stack(preds)         # [L, K, b, A], [L, K, b]
+        ls = self.log_std()
+        logp = gaussian_log_prob(acts.transpose(0, 1), mean.transpose(0, 1), ls).transpose(0, 1)
+        log_ratio = logp - old_logp
+        ratio = torch.exp(log_ratio)
+        dims = (0, 2)
+        with torch.no_grad():
+            kl = ((ratio - 1) - log_ratio).mean(dims)
+        surrogate = adv * ratio
+        clipped = adv * ratio.clamp(1 - cfg.ratio_clip, 1 + cfg.ratio_clip)
+        policy_loss = -torch.min(surrogate, clipped).mean(dims)
+        if cfg.value_clip > 0:
+            pred = values_n + (pred - values_n).clamp(-cfg.value_clip, cfg.value_clip)
+        value_loss = ((returns_n - pred) ** 2).mean(dims)
+        entropy = (0.5 + HALF_LOG_2PI + ls).sum(-1)
+        return {"policy_loss": policy_loss, "value_loss": value_loss, "kl": kl, "entropy": entropy}
+
+    def _diverge(self, mask: torch.Tensor, reason: str) -> None:
+        if bool(mask.any()):
+            for k in torch.nonzero(mask).flatten().tolist():
+                self.reasons[k] = self.reasons[k] or reason
+            self.active &= ~mask
+
+    def _check_params(self) -> None:
+        bad = torch.zeros_like(self.active)
+        for p in self.model.parameters():
+            bad |= ~torch.isfinite(p.detach().flatten(1)).all(1)
+        self._diverge(bad & self.active, "non-finite parameters")
+
+    # -- evaluation -------------------------------------------------------
+    @torch.no_grad()
+    def evaluate(self, env) -> torch.Tensor:
+        """Deterministic policy (action = mean), one full episode in every env.
+
+        Returns the mean raw episode return per member, [K].
+        """
+        obs = env.reset()
+        state = self.model.initial_state(env.envs, self.device)
+        total = torch.zeros(env.members, env.envs, device=self.device)
+        running = torch.ones(env.members, env.envs, dtype=torch.bool, device=self.device)
+        for _ in range(env.max_episode_steps):
+            mean, _, state = self.policy(obs, state)
+            obs, reward, terminated, truncated = env.step(mean)
+            total += reward * running
+            running &= ~(terminated | truncated)
+            if not bool(running.any()):
+                break
+        return total.mean(1)
+
+
+def train(agent: PPO, env, on_update: Callable[[int, dict], None] | None = None) -> dict[str, list]:
+    """Train for ``cfg.updates`` updates. Returns the curve: per-update lists of
+    per-member values, each entry a list of length K."""
+    cfg = agent.cfg
+    obs = env.reset()
+    state = agent.model.initial_state(env.envs, agent.device)
+    k = env.members
+    tracker = EpisodeTracker(torch.zeros(k, env.envs, device=agent.device),
+                             torch.zeros(k, env.envs, device=agent.device))
+    curve: dict[str, list] = {key: [] for key in
+                              ("update", "episode_return", "episode_length", "policy_loss", "value_loss", "kl", "lr", "sps")}
+    for u in range(cfg.updates):
+        t0 = time.perf_counter()
+        roll, obs, state = agent.collect(env, obs, state, tracker)
+        metrics = agent.update(roll, obs, state)
+        ep_ret, ep_len = tracker.flush()
+        metrics.update(episode_return=ep_ret, episode_length=ep_len)
+        dt = time.perf_counter() - t0
+        row = {key: v.tolist() for key, v in metrics.items()}
+        row["update"] = [u + 1] * k
+        row["sps"] = [cfg.rollouts * env.envs * k / dt] * k
+        for key in curve:
+            curve[key].append(row[key])
+        if on_update is not None:
+            on_update(u + 1, row)
+        if not bool(agent.active.any()):
+            break
+    return curve

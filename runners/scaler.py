@@ -1,0 +1,47 @@
+"""Running standard scaler per member (skrl's RunningStandardScaler, SPEC §3)."""
+from __future__ import annotations
+
+import torch
+
+
+class RunningScaler:
+    """Per-member running mean and variance of features.
+
+    Statistics: mean, var: [K, D]; count: [K, 1], starting at 1 (mean 0, var 1)
+    as in skrl. ``update`` merges a batch with the parallel-variance formula
+    using the unbiased batch variance; ``normalize`` returns
+    clip((x - mean) / (sqrt(var) + eps), -clip, clip); ``denormalize`` returns
+    sqrt(var) * clip(x, -clip, clip) + mean.
+    """
+
+    def __init__(self, members: int, size: int, device, clip: float = 5.0, eps: float = 1e-8):
+        self.mean = torch.zeros(members, size, device=device)
+        self.var = torch.ones(members, size, device=device)
+        self.count = torch.ones(members, 1, device=device)
+        self.clip, self.eps = clip, eps
+
+    def update(self, x: torch.Tensor) -> None:
+        """x: [K, B, D]; every member's statistics absorb its own B samples."""
+        n = x.shape[1]
+        b_mean = x.mean(dim=1)
+        b_var = x.var(dim=1)
+        delta = b_mean - self.mean
+        total = self.count + n
+        m2 = self.var * self.count + b_var * n + delta * delta * self.count * n / total
+        self.mean = self.mean + delta * n / total
+        self.var = m2 / total
+        self.count = total
+
+    def normalize(self, x: torch.Tensor) -> torch.Tensor:
+        """x: [K, ..., D] -> same shape, scaled with member k's statistics."""
+        shape = (x.shape[0],) + (1,) * (x.dim() - 2) + (x.shape[-1],)
+        mean, std = self.mean.view(shape), self.var.sqrt().view(shape)
+        return ((x - mean) / (std + self.eps)).clamp(-self.clip, self.clip)
+
+    def denormalize(self, x: torch.Tensor) -> torch.Tensor:
+        shape = (x.shape[0],) + (1,) * (x.dim() - 2) + (x.shape[-1],)
+        mean, std = self.mean.view(shape), self.var.sqrt().view(shape)
+        return std * x.clamp(-self.clip, self.clip) + mean
+
+    def state_dict(self) -> dict:
+        return {"mean": self.mean, "var": self.var, "count": self.count}
