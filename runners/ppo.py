@@ -167,6 +167,8 @@ class PPO:
         (time-major over sequence starts), so contiguous slices are time-major."""
         t, k, n = x.shape[:3]
         seq = self.cfg.bptt
+        if seq < 1 or t % seq:
+            raise ValueError(f"ppo.bptt={seq} must be >= 1 and divide ppo.rollouts={t}")
         rest = x.shape[3:]
         x = x.reshape(t // seq, seq, k, n, *rest)       # [T/L, L, K, N, ...]
         x = x.permute(1, 2, 0, 3, *range(4, x.dim()))  # [L, K, T/L, N, ...]

@@ -1,0 +1,75 @@
+"""One job from the command line, for debugging:
+
+    python -m runners task=cartpole net=snn topology=[64] seeds=0,1 ppo.updates=50 checkpoint=policy.pt
+
+Arguments are ``key=value`` over :class:`runners.RunSpec` fields (nested with
+dots); values are parsed as YAML-ish literals (numbers, lists, booleans).
+Prints one progress line per update and a summary per seed.
+"""
+from __future__ import annotations
+
+import ast
+import json
+import sys
+import time
+
+from .run import run_group
+from .spec import RunSpec
+
+
+def _literal(text: str):
+    if text.lower() in ("true", "false"):
+        return text.lower() == "true"
+    try:
+        return ast.literal_eval(text)
+    except (ValueError, SyntaxError):
+        return text
+
+
+def parse(argv: list[str]) -> RunSpec:
+    tree: dict = {}
+    for arg in argv:
+        if "=" not in arg:
+            _fail(f"expected key=value, got '{arg}'")
+        key, value = arg.split("=", 1)
+        node = tree
+        *parents, leaf = key.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        val = _literal(value)
+        if leaf == "seeds":
+            val = [val] if isinstance(val, int) else list(val)
+        node[leaf] = val
+    try:
+        return RunSpec.from_dict(tree)
+    except (KeyError, TypeError) as e:
+        _fail(str(e.args[0] if e.args else e))
+
+
+def _fail(message: str):
+    print(f"error: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def main(argv: list[str]) -> int:
+    spec = parse(argv)
+    t0 = time.perf_counter()
+
+    def progress(update: int, row: dict) -> None:
+        total = spec.ppo.updates
+        rets = ", ".join(f"{x:.1f}" for x in row.get("episode_return", row.get("val_loss", [])))
+        print(f"[{update}/{total}] {time.perf_counter() - t0:6.1f}s  return/member: {rets}", flush=True)
+
+    records = run_group(spec, progress)
+    for r in records:
+        score = r["eval_return"] if r["eval_loss"] is None else r["eval_loss"]
+        print(json.dumps({"seed": r["seed"], "status": r["status"], "reason": r["reason"],
+                          "eval": score, "train_s": round(r["train_seconds"], 2),
+                          "eval_s": round(r["eval_seconds"], 2), "n_params": r["n_params"]}))
+    if spec.checkpoint:
+        print(f"checkpoint: {spec.checkpoint}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,184 @@
+"""PopSAN, the population-coded spiking actor of Tang et al. (CoRL 2020), SPEC §5.
+
+The Ant-v4 baseline of paper Fig. 8: a hybrid actor-critic whose actor is a
+spiking network between a population encoder and a population decoder, and
+whose critic is an ordinary ReLU MLP. Every parameter carries the leading
+member dimension K of ``runners.networks`` (one member per seed).
+
+One forward, for obs [K, B, obs_dim] (already scaled by PPO's running scaler):
+
+1. Encoder. Each observation dimension i feeds ``pop_size`` Gaussian receptive
+   fields, a[i, j] = exp(-(o_i - mu[i, j])^2 / (2 sigma[i, j]^2)), with mu, sigma
+   learnable per member (init: mu evenly spaced on [-mean_range, mean_range],
+   sigma = std). The activations are turned into T deterministic ("regular")
+   spike trains by an accumulator: u += a; s = [u > 0.999]; u -= 0.999 s.
+2. Actor. Current-based LIF layers (hidden layers = topology, then an output
+   population of ``out_pop`` neurons per action), all state zeroed at the start
+   of the forward and run for T ticks:
+       c[t] = current_decay * c[t-1] + W s_in[t] + b
+       v[t] = voltage_decay * v[t-1] * (1 - s[t-1]) + c[t]
+       s[t] = [v[t] > threshold]
+3. Decoder. Firing rate of each output neuron over the T ticks; action j's mean
+   is tanh(w_j . rate_j + b_j) over its own population only (Tang's grouped
+   ``Conv1d(A, A, out_pop, groups=A)``). PPO samples around this mean with the
+   shared state-independent log-std, like for the other nets.
+4. Critic. ReLU MLP (widths ``PopSANConfig.critic``) on the scaled observation.
+
+Pseudo-gradients, as in Tang et al.'s code (``popsan_drl/popsan_*/popsan.py``):
+
+- Actor spikes: rectangular window, ds/dv = 1 for |v - threshold| < 0.5, else 0
+  (``runners.surrogates.spike`` with kind rectangular, width a = 1.0: height
+  1/a = 1, window |x| < a/2). The gradient flows through the reset term
+  (1 - s[t-1]), as in their ``neuron_model``.
+- Encoder spikes: straight-through, ds/du = 1 (their
+  ``PseudoEncoderSpikeRegular``). The subtraction u -= 0.999 s is left on the
+  autograd graph, as in their code, so du[t]/du[t-1] = 1 - 0.999 (the carry-over
+  passes almost no gradient) and each spike's gradient w.r.t. the activation is
+  ~1: d(rate)/da ~ 1, which is what makes mu and sigma learnable.
+
+PopSAN carries no state across environment steps (state_size 0): every forward
+starts from zero currents, voltages and spikes, as in the original.
+"""
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from .networks import ActorCritic, StackedLinear
+from .spec import PopSANConfig
+from .surrogates import spike
+
+ENCODER_THRESHOLD = 0.999
+"""Accumulator threshold of the regular-spike encoder (Tang et al.'s ENCODER_REGULAR_VTH)."""
+SURROGATE_WIDTH = 1.0
+"""Rectangular width a: window |v - threshold| < a/2 = 0.5 (their SPIKE_PSEUDO_GRAD_WINDOW), height 1/a = 1."""
+
+
+class _StraightThroughSpike(torch.autograd.Function):
+    """Forward [u > threshold]; backward passes the gradient unchanged."""
+
+    @staticmethod
+    def forward(ctx, u, threshold):
+        return (u > threshold).to(u.dtype)
+
+    @staticmethod
+    def backward(ctx, grad):
+        return grad, None
+
+
+class PopulationEncoder(nn.Module):
+    """Learnable Gaussian receptive fields and the deterministic spike accumulator.
+
+    Parameters (per member k): ``mean``, ``std``: [K, obs_dim, pop_size].
+    """
+
+    def __init__(self, members: int, obs_dim: int, cfg: PopSANConfig):
+        super().__init__()
+        means = torch.linspace(-cfg.mean_range, cfg.mean_range, cfg.pop_size)
+        self.mean = nn.Parameter(means.expand(members, obs_dim, cfg.pop_size).clone())
+        self.std = nn.Parameter(torch.full((members, obs_dim, cfg.pop_size), float(cfg.std)))
+        self.ticks = cfg.ticks
+
+    def activations(self, obs: torch.Tensor) -> torch.Tensor:
+        """obs: [K, B, obs_dim] -> receptive-field activations [K, B, obs_dim * pop_size],
+        obs-major (neuron i * pop_size + j is field j of observation dim i)."""
+        d = obs.unsqueeze(-1) - self.mean.unsqueeze(1)                      # [K, B, obs_dim, pop]
+        act = torch.exp(-0.5 * d.pow(2) / self.std.unsqueeze(1).pow(2))
+        return act.flatten(-2)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """obs: [K, B, obs_dim] -> spike trains [T, K, B, obs_dim * pop_size]."""
+        act = self.activations(obs)
+        u = torch.zeros_like(act)
+        spikes = []
+        for _ in range(self.ticks):
+            u = u + act
+            s = _StraightThroughSpike.apply(u, ENCODER_THRESHOLD)
+            u = u - ENCODER_THRESHOLD * s   # the residue carries over to the next tick
+            spikes.append(s)
+        return torch.stack(spikes)
+
+
+class PopulationDecoder(nn.Module):
+    """One affine map per action over that action's own output population.
+
+    Parameters: ``weight`` [K, A, out_pop], ``bias`` [K, A]; initialised like
+    Tang's ``Conv1d(A, A, out_pop, groups=A)``, i.e. like ``nn.Linear(out_pop, 1)``
+    per action (U(-1/sqrt(out_pop), 1/sqrt(out_pop))), member k from its own
+    generator (all weights, then all biases).
+    """
+
+    def __init__(self, members: int, act_dim: int, out_pop: int, gens: list[torch.Generator]):
+        super().__init__()
+        bound = 1.0 / math.sqrt(out_pop)
+        w = torch.empty(members, act_dim, out_pop)
+        b = torch.empty(members, act_dim)
+        for k, g in enumerate(gens):
+            w[k].uniform_(-bound, bound, generator=g)
+            b[k].uniform_(-bound, bound, generator=g)
+        self.weight = nn.Parameter(w)
+        self.bias = nn.Parameter(b)
+        self.act_dim, self.out_pop = act_dim, out_pop
+
+    def forward(self, rates: torch.Tensor) -> torch.Tensor:
+        """rates: [K, B, A * out_pop] (action-major) -> action means [K, B, A] in (-1, 1)."""
+        r = rates.unflatten(-1, (self.act_dim, self.out_pop))                # [K, B, A, out_pop]
+        return torch.tanh(torch.einsum("kbap,kap->kba", r, self.weight) + self.bias.unsqueeze(1))
+
+
+class PopSAN(ActorCritic):
+    """Population-coded spiking actor, ANN critic (SPEC §5). Carries no state.
+
+    Reuses :class:`ActorCritic`'s layout with the population sizes: ``trunk``
+    maps the obs_dim * pop_size encoder neurons through the hidden layers, and
+    ``actor`` is the output-population layer (topology[-1] -> A * out_pop);
+    ``critic`` is replaced by the ReLU MLP on the observation.
+    """
+
+    def __init__(self, members: int, obs_dim: int, act_dim: int, topology: list[int],
+                 gens: list[torch.Generator], cfg: PopSANConfig | None = None):
+        cfg = cfg or PopSANConfig()
+        super().__init__(members, obs_dim * cfg.pop_size, act_dim * cfg.out_pop, topology, gens)
+        self.obs_dim, self.act_dim = obs_dim, act_dim   # the base saw the population sizes
+        self.cfg = cfg
+        self.log_std = nn.Parameter(torch.zeros(members, act_dim))
+        self.encoder = PopulationEncoder(members, obs_dim, cfg)
+        self.decoder = PopulationDecoder(members, act_dim, cfg.out_pop, gens)
+        sizes = [obs_dim, *[int(w) for w in cfg.critic], 1]
+        self.critic = nn.ModuleList(StackedLinear(members, a, b, gens) for a, b in zip(sizes[:-1], sizes[1:]))
+
+    def _lif(self, syn: torch.Tensor, c: torch.Tensor, v: torch.Tensor, s: torch.Tensor):
+        """One tick of the current-based LIF. syn (= W x + b), c, v, s: [K, B, n] -> (c, v, s)."""
+        cfg = self.cfg
+        c = cfg.current_decay * c + syn
+        v = cfg.voltage_decay * v * (1 - s) + c
+        return c, v, spike(v - cfg.threshold, "rectangular", SURROGATE_WIDTH)
+
+    def actor_rates(self, obs: torch.Tensor) -> torch.Tensor:
+        """obs: [K, B, obs_dim] -> output-population firing rates [K, B, A * out_pop]."""
+        in_spikes = self.encoder(obs)                                        # [T, K, B, obs*pop]
+        layers = [*self.trunk, self.actor]
+        k, b = obs.shape[:2]
+        zeros = [obs.new_zeros(k, b, layer.weight.shape[-1]) for layer in layers]
+        states = [(z, z, z) for z in zeros]   # (current, voltage, spike), zeroed at every forward
+        total = zeros[-1]
+        for t in range(self.cfg.ticks):
+            x = in_spikes[t]
+            for i, layer in enumerate(layers):
+                states[i] = self._lif(layer(x), *states[i])
+                x = states[i][2]
+            total = total + x
+        return total / self.cfg.ticks
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """obs: [K, B, obs_dim] -> critic value [K, B]."""
+        x = obs
+        for layer in self.critic[:-1]:
+            x = torch.relu(layer(x))
+        return self.critic[-1](x).squeeze(-1)
+
+    def forward(self, obs: torch.Tensor, state: torch.Tensor):
+        """obs: [K, B, obs_dim], state: [K, B, 0] -> (mean [K, B, A], value [K, B], state)."""
+        return self.decoder(self.actor_rates(obs)), self.value(obs), state
