@@ -68,6 +68,22 @@ class _StraightThroughSpike(torch.autograd.Function):
         return grad, None
 
 
+def regular_spikes(act: torch.Tensor, ticks: int) -> torch.Tensor:
+    """Deterministic spike trains of activations: act [...] -> spikes [ticks, ...].
+
+    u += act; s = [u > 0.999]; u -= 0.999 s, from u = 0, with the straight-through
+    gradient (module docstring).
+    """
+    u = torch.zeros_like(act)
+    spikes = []
+    for _ in range(ticks):
+        u = u + act
+        s = _StraightThroughSpike.apply(u, ENCODER_THRESHOLD)
+        u = u - ENCODER_THRESHOLD * s   # the residue carries over to the next tick
+        spikes.append(s)
+    return torch.stack(spikes)
+
+
 class PopulationEncoder(nn.Module):
     """Learnable Gaussian receptive fields and the deterministic spike accumulator.
 
@@ -90,15 +106,7 @@ class PopulationEncoder(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """obs: [K, B, obs_dim] -> spike trains [T, K, B, obs_dim * pop_size]."""
-        act = self.activations(obs)
-        u = torch.zeros_like(act)
-        spikes = []
-        for _ in range(self.ticks):
-            u = u + act
-            s = _StraightThroughSpike.apply(u, ENCODER_THRESHOLD)
-            u = u - ENCODER_THRESHOLD * s   # the residue carries over to the next tick
-            spikes.append(s)
-        return torch.stack(spikes)
+        return regular_spikes(self.activations(obs), self.ticks)
 
 
 class PopulationDecoder(nn.Module):
