@@ -1,0 +1,246 @@
+"""The paper's figures as functions: data in, a matplotlib Figure out.
+
+Figures are built with :class:`matplotlib.figure.Figure` directly, never
+through pyplot, so no backend or global state is involved and nothing is kept
+alive after the caller drops the figure; the caller saves it (the report
+writes PNG and SVG through the Agg canvas). Every panel draws the median of
+the seeds as a dot and the first-to-third quartile range as a bar, one
+``errorbar`` container per number of layers, labelled ``"1 layer"``,
+``"2 layers"``...
+"""
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from analysis.load import arch_order, higher_is_better, nets_in, scored
+from analysis.stats import quartiles
+
+LAYER_COLOURS = {1: "tab:green", 2: "tab:blue", 4: "tab:purple"}
+"""Colour per number of hidden layers, as the paper's Figs. 5-7."""
+OTHER_COLOUR = "tab:gray"
+
+NET_TITLES = {"ann": "ANN", "snn": "SNN", "popsan": "PopSAN", "sg": "SG", "lsg": "LSG"}
+TASK_TITLES = {"cartpole": "Cartpole", "ant": "Ant", "ant_v4": "Ant-v4",
+               "tracking": "Multimodal tracking"}
+
+
+def net_title(net: str) -> str:
+    return NET_TITLES.get(net, net)
+
+
+def task_title(task: str) -> str:
+    return TASK_TITLES.get(task, task)
+
+
+def score_label(task: str) -> str:
+    return "evaluation return (higher is better)" if higher_is_better(task) \
+        else "validation loss (lower is better)"
+
+
+def layer_colour(layers: int) -> str:
+    return LAYER_COLOURS.get(int(layers), OTHER_COLOUR)
+
+
+def _layer_label(layers: int) -> str:
+    return f"{layers} layer" + ("s" if layers != 1 else "")
+
+
+def _empty(fig: Figure, text: str) -> Figure:
+    ax = fig.add_subplot()
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes)
+    ax.set_axis_off()
+    return fig
+
+
+def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
+                x: str, title: str) -> Figure:
+    """One panel per net: per topology the median (dot) and Q1-Q3 (bar) of the
+    seeds' scores, coloured by layers; ``x`` is ``"arch"`` (categorical, in
+    Table 2's order) or ``"n_params"`` (log scale)."""
+    ok = scored(task_runs)
+    nets = [n for n in (nets or nets_in(ok)) if (ok["net"] == n).any()]
+    if not nets:
+        return _empty(Figure(figsize=(6, 3)), f"{task_title(task)}: no scored runs")
+    order = arch_order(ok)
+    fig = Figure(figsize=(max(6.0, 0.3 * len(order) * len(nets)) if x == "arch" else 5.5 * len(nets),
+                          4.2), layout="constrained")
+    axes = fig.subplots(1, len(nets), sharey=True, squeeze=False)[0]
+    for ax, net in zip(axes, nets):
+        g = ok[ok["net"] == net]
+        stats = []
+        for arch, a in g.groupby("arch", sort=False):
+            q1, med, q3 = quartiles(a["score"].to_numpy(float))
+            stats.append(dict(arch=arch, layers=int(a["layers"].iloc[0]),
+                              n_params=float(a["n_params"].median()), q1=q1, median=med, q3=q3))
+        stats = pd.DataFrame(stats)
+        stats["pos"] = stats["arch"].map({a: i for i, a in enumerate(order)})
+        stats = stats.sort_values("pos")
+        for layers, s in stats.groupby("layers", sort=True):
+            xs = s["pos"] if x == "arch" else s["n_params"]
+            yerr = np.vstack([s["median"] - s["q1"], s["q3"] - s["median"]])
+            ax.errorbar(xs, s["median"], yerr=yerr, fmt="o", ms=4, capsize=2, lw=1.2,
+                        color=layer_colour(layers), label=_layer_label(layers))
+        if x == "arch":
+            ax.set_xticks(range(len(order)), order, rotation=90, fontsize=7)
+            ax.set_xlim(-0.7, len(order) - 0.3)
+            ax.set_xlabel("architecture [neurons per layer] * layers")
+        else:
+            ax.set_xscale("log")
+            ax.set_xlabel("parameters (weights and biases)")
+        ax.set_title(net_title(net))
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="best")
+    axes[0].set_ylabel(score_label(task))
+    fig.suptitle(f"{task_title(task)}: {title}")
+    return fig
+
+
+def score_vs_architecture(runs: pd.DataFrame, task: str,
+                          nets: Sequence[str] | None = None) -> Figure:
+    """Paper Figs. 4 and 6: score per architecture, ANN panel left, SNN right.
+
+    ``runs``: the tidy run table (any tasks; ``task`` is selected). ``nets``:
+    panels left to right, default every net of the task in
+    :data:`analysis.load.NET_ORDER`. x: architectures labelled ``[n] * layers``.
+    """
+    return _net_panels(runs[runs["task"] == task], task, nets, "arch",
+                       "median and Q1-Q3 over seeds per architecture")
+
+
+def score_vs_params(runs: pd.DataFrame, task: str, nets: Sequence[str] | None = None) -> Figure:
+    """Paper Figs. 5 and 6: score against parameter count (log x), coloured by
+    layers (1 green, 2 blue, 4 purple); one panel per net."""
+    return _net_panels(runs[runs["task"] == task], task, nets, "n_params",
+                       "median and Q1-Q3 over seeds against parameters")
+
+
+def tracking_loss_vs_params(runs: pd.DataFrame, task: str = "tracking",
+                            nets: Sequence[str] = ("sg", "lsg")) -> Figure:
+    """Paper Fig. 7: validation loss against parameters, SG left, LSG right."""
+    return score_vs_params(runs, task, nets)
+
+
+def best_arch(runs: pd.DataFrame, task: str, net: str, layers: int | None = None) -> str | None:
+    """The arch of ``net`` on ``task`` (optionally of ``layers`` layers) with the
+    best median score, or None when it has no scored run."""
+    ok = scored(runs[(runs["task"] == task) & (runs["net"] == net)])
+    if layers is not None:
+        ok = ok[ok["layers"] == layers]
+    if ok.empty:
+        return None
+    med = ok.groupby("arch")["score"].median()
+    return med.idxmax() if higher_is_better(task) else med.idxmin()
+
+
+def popsan_comparison(runs: pd.DataFrame, task: str = "ant_v4",
+                      nets: tuple[str, str] = ("snn", "popsan"),
+                      layers: Sequence[int] = (1, 2)) -> pd.DataFrame:
+    """Paper Fig. 8's numbers: per number of layers, the best-median topology
+    of each of the two nets, their medians and the ratio ours / PopSAN's.
+    Columns: ``layers, ours_arch, ours_median, popsan_arch, popsan_median, ratio``
+    (rows only where both nets have a scored run)."""
+    rows = []
+    ok = scored(runs[runs["task"] == task])
+    for n_layers in layers:
+        archs = [best_arch(ok, task, net, n_layers) for net in nets]
+        if None in archs:
+            continue
+        meds = [float(ok[(ok["net"] == net) & (ok["arch"] == a)]["score"].median())
+                for net, a in zip(nets, archs)]
+        ratio = meds[0] / meds[1] if meds[1] != 0 else np.nan
+        rows.append(dict(layers=n_layers, ours_arch=archs[0], ours_median=meds[0],
+                         popsan_arch=archs[1], popsan_median=meds[1], ratio=ratio))
+    return pd.DataFrame(rows, columns=["layers", "ours_arch", "ours_median", "popsan_arch",
+                                       "popsan_median", "ratio"])
+
+
+def popsan_boxplots(runs: pd.DataFrame, task: str = "ant_v4",
+                    nets: tuple[str, str] = ("snn", "popsan"),
+                    layers: Sequence[int] = (1, 2)) -> Figure:
+    """Paper Fig. 8: boxplots of the seeds' returns, our SNN (green) vs PopSAN
+    (red), one panel per number of layers, the best-median topology of each net
+    at that depth, with the median ratio printed in the panel title.
+    Boxes: median line, Q1-Q3 box, whiskers at 1.5 IQR (matplotlib's default)."""
+    comp = popsan_comparison(runs, task, nets, layers)
+    if comp.empty:
+        return _empty(Figure(figsize=(6, 3)),
+                      f"{task_title(task)}: no layer count with both {' and '.join(nets)}")
+    ok = scored(runs[runs["task"] == task])
+    fig = Figure(figsize=(4.0 * len(comp), 4.2), layout="constrained")
+    axes = fig.subplots(1, len(comp), sharey=True, squeeze=False)[0]
+    for ax, row in zip(axes, comp.itertuples(index=False)):
+        data = [ok[(ok["net"] == net) & (ok["arch"] == arch)]["score"].to_numpy(float)
+                for net, arch in zip(nets, (row.ours_arch, row.popsan_arch))]
+        box = ax.boxplot(data, patch_artist=True, widths=0.6,
+                         tick_labels=[f"{net_title(nets[0])}\n{row.ours_arch}",
+                                      f"{net_title(nets[1])}\n{row.popsan_arch}"])
+        for patch, colour in zip(box["boxes"], ("tab:green", "tab:red")):
+            patch.set_facecolor(colour)
+            patch.set_alpha(0.6)
+        ax.set_title(f"{_layer_label(row.layers)}: median ratio {row.ratio:.2f}x")
+        ax.grid(alpha=0.3, axis="y")
+    axes[0].set_ylabel(score_label(task))
+    fig.suptitle(f"{task_title(task)}: {net_title(nets[0])} vs {net_title(nets[1])}")
+    return fig
+
+
+CURVE_METRIC = {"tracking": "val_loss"}
+"""Curve key plotted per task; RL tasks default to ``episode_return``."""
+
+
+def curve_metric(task: str) -> str:
+    return CURVE_METRIC.get(task, "episode_return")
+
+
+def curve_quartiles(curves: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """Per step, the quartiles over runs of ``metric``: columns ``step, q1,
+    median, q3, n``. ``curves``: rows of one (net, arch), one per (run, step);
+    NaN values (e.g. no episode finished in that update) are left out."""
+    rows = []
+    for step, g in curves.groupby("step", sort=True):
+        v = g[metric].to_numpy(float)
+        v = v[np.isfinite(v)]
+        if v.size:
+            q1, med, q3 = quartiles(v)
+            rows.append(dict(step=step, q1=q1, median=med, q3=q3, n=v.size))
+    return pd.DataFrame(rows, columns=["step", "q1", "median", "q3", "n"])
+
+
+def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
+                    nets: Sequence[str] | None = None, top: int = 3) -> Figure:
+    """Training curves of the ``top`` best-median topologies of each net: per
+    update (epoch for tracking) the median over seeds (line) and the Q1-Q3
+    band (shaded), one panel per net. ``curves``: the curve table of
+    :func:`analysis.load.load`; ``runs``: the run table, used to rank."""
+    metric = curve_metric(task)
+    c = curves[(curves["task"] == task)] if not curves.empty else curves
+    ok = scored(runs[runs["task"] == task])
+    if c.empty or metric not in c:
+        return _empty(Figure(figsize=(6, 3)), f"{task_title(task)}: no '{metric}' curves")
+    nets = [n for n in (nets or nets_in(ok)) if (ok["net"] == n).any() and (c["net"] == n).any()]
+    if not nets:
+        return _empty(Figure(figsize=(6, 3)), f"{task_title(task)}: no curves of scored runs")
+    fig = Figure(figsize=(5.0 * len(nets), 4.0), layout="constrained")
+    axes = fig.subplots(1, len(nets), sharey=True, squeeze=False)[0]
+    for ax, net in zip(axes, nets):
+        med = ok[ok["net"] == net].groupby("arch")["score"].median()
+        best = med.sort_values(ascending=not higher_is_better(task)).index[:top]
+        ids = set(ok[ok["net"] == net]["run_id"])
+        for arch in best:
+            q = curve_quartiles(c[(c["net"] == net) & (c["arch"] == arch) & c["run_id"].isin(ids)],
+                                metric)
+            if q.empty:
+                continue
+            (line,) = ax.plot(q["step"], q["median"], lw=1.5, label=arch)
+            ax.fill_between(q["step"], q["q1"], q["q3"], color=line.get_color(), alpha=0.2)
+        ax.set_title(f"{net_title(net)}: best {top} by median")
+        ax.set_xlabel("epoch" if task == "tracking" else "update")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel(metric.replace("_", " "))
+    fig.suptitle(f"{task_title(task)}: learning curves, median and Q1-Q3 over seeds")
+    return fig

@@ -1,0 +1,258 @@
+"""Read sweep ledgers (docs/ledger.md) into tidy pandas tables.
+
+A *source* is a sweep folder holding ``ledger.sqlite``, or the ``.sqlite`` file
+itself. Ledgers are opened read-only, so a report can be written while the
+sweep driver still appends to them. Nothing here imports ``sweep`` or torch:
+the ledger's SQL schema is the only contract.
+
+The tidy run table (:func:`load_runs`) has one row per training run and the
+columns of :data:`RUN_COLUMNS`; its ``score`` column is the number a run is
+judged by (``eval_return`` for RL tasks, higher is better; ``eval_loss`` for
+tracking, lower is better, see :func:`higher_is_better`).
+"""
+from __future__ import annotations
+
+import json
+import sqlite3
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+LEDGER_NAME = "ledger.sqlite"
+
+LOSS_TASKS = frozenset({"tracking"})
+"""Tasks scored by a loss (lower is better); every other task by a return."""
+
+TASK_ORDER = ("cartpole", "ant", "ant_v4", "tracking")
+"""Report order of the known tasks; unknown tasks follow alphabetically."""
+
+NET_ORDER = ("ann", "snn", "popsan", "sg", "lsg")
+"""Panel order of the known network types; unknown ones follow alphabetically."""
+
+SCORED_STATUSES = ("ok", "diverged")
+"""Run statuses whose score enters the statistics. A diverged run is a result
+of its seed (training stopped, e.g. on a non-finite loss); dropping it would
+bias the seed distribution upwards. It counts only where it has a finite score."""
+
+RUN_COLUMNS = (
+    "sweep", "run_id", "job_id", "task", "net", "topology", "arch", "layers",
+    "width", "n_params", "seed", "status", "reason", "eval_return", "eval_loss",
+    "score", "train_seconds", "eval_seconds", "device", "job_status",
+    "job_error", "finished_at",
+)
+
+
+def higher_is_better(task: str) -> bool:
+    """Whether a larger score is better on ``task`` (returns) or not (losses)."""
+    return task not in LOSS_TASKS
+
+
+def score_name(task: str) -> str:
+    """The ledger column a task is scored by: ``eval_loss`` or ``eval_return``."""
+    return "eval_loss" if task in LOSS_TASKS else "eval_return"
+
+
+def arch_label(topology: Sequence[int]) -> str:
+    """The paper's label of a topology: ``[64, 64]`` -> ``"[64] * 2"``.
+
+    A topology whose layers differ in width is written as its list,
+    ``[256, 128]`` -> ``"[256, 128]"``.
+    """
+    topology = list(topology)
+    if not topology:
+        return "[]"
+    if len(set(topology)) == 1:
+        return f"[{topology[0]}] * {len(topology)}"
+    return "[" + ", ".join(str(w) for w in topology) + "]"
+
+
+def ordered(values: Iterable[str], order: Sequence[str]) -> list[str]:
+    """Distinct ``values`` in ``order`` first, the rest alphabetically."""
+    present = set(values)
+    return [v for v in order if v in present] + sorted(present - set(order))
+
+
+def tasks_in(runs: pd.DataFrame) -> list[str]:
+    """The tasks of a run table in report order."""
+    return ordered(runs["task"].dropna().unique(), TASK_ORDER)
+
+
+def nets_in(runs: pd.DataFrame) -> list[str]:
+    """The network types of a run table in panel order."""
+    return ordered(runs["net"].dropna().unique(), NET_ORDER)
+
+
+def arch_order(runs: pd.DataFrame) -> list[str]:
+    """Architecture labels sorted as in the paper's Table 2: by width, then layers."""
+    keys = runs.drop_duplicates("arch")[["arch", "width", "layers", "topology"]]
+    keys = keys.assign(_t=keys["topology"].map(lambda t: tuple(t)))
+    keys = keys.sort_values(["width", "layers", "_t"])
+    return list(keys["arch"])
+
+
+@dataclass
+class Sweep:
+    """Everything read from one or several ledgers.
+
+    ``runs``: one row per run (:data:`RUN_COLUMNS`). ``curves``: one row per
+    (run, update or epoch): ``run_id, sweep, task, net, arch, layers, seed,
+    step`` and one column per curve key of the ledger. ``jobs``: the ledger's
+    jobs table plus ``sweep``. ``meta``: per sweep name, its decoded meta table.
+    """
+
+    runs: pd.DataFrame
+    curves: pd.DataFrame
+    jobs: pd.DataFrame
+    meta: dict[str, dict] = field(default_factory=dict)
+    sources: list[Path] = field(default_factory=list)
+
+
+def ledger_path(source: Path | str) -> Path:
+    """The ledger file of a sweep folder, or ``source`` itself if it is a file."""
+    source = Path(source)
+    if source.is_dir():
+        return source / LEDGER_NAME
+    return source
+
+
+def _connect(path: Path) -> sqlite3.Connection:
+    if not path.is_file():
+        raise FileNotFoundError(f"no ledger at {path}")
+    return sqlite3.connect(f"file:{path.resolve()}?mode=ro", uri=True)
+
+
+def _tables(con: sqlite3.Connection) -> set[str]:
+    return {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+
+
+def _json(text, default=None):
+    if text is None or (isinstance(text, float) and np.isnan(text)):
+        return default
+    try:
+        return json.loads(text)
+    except (TypeError, ValueError):
+        return text
+
+
+def read_meta(path: Path | str) -> dict:
+    """The ``meta`` table of a ledger as a dict key -> decoded JSON value."""
+    con = _connect(ledger_path(path))
+    try:
+        if "meta" not in _tables(con):
+            return {}
+        return {k: _json(v) for k, v in con.execute("SELECT key, value FROM meta")}
+    finally:
+        con.close()
+
+
+def _read_table(con: sqlite3.Connection, name: str) -> pd.DataFrame:
+    if name not in _tables(con):
+        return pd.DataFrame()
+    return pd.read_sql_query(f"SELECT * FROM {name}", con)
+
+
+def _tidy_runs(raw: pd.DataFrame, jobs: pd.DataFrame, sweep: str) -> pd.DataFrame:
+    if raw.empty:
+        return pd.DataFrame({c: pd.Series(dtype=object) for c in RUN_COLUMNS})
+    runs = raw.copy()
+    runs["topology"] = runs["topology"].map(lambda t: tuple(_json(t, [])))
+    runs["arch"] = runs["topology"].map(arch_label)
+    if "layers" not in runs or runs["layers"].isna().any():
+        runs["layers"] = runs["topology"].map(len)
+    if "width" not in runs or runs["width"].isna().any():
+        runs["width"] = runs["topology"].map(lambda t: t[0] if t else 0)
+    for col in ("reason", "device", "eval_return", "eval_loss", "train_seconds",
+                "eval_seconds", "n_params", "finished_at", "job_id"):
+        if col not in runs:
+            runs[col] = None
+    for col in ("eval_return", "eval_loss", "train_seconds", "eval_seconds",
+                "n_params", "finished_at"):
+        runs[col] = pd.to_numeric(runs[col], errors="coerce").astype(float)
+    runs["layers"] = runs["layers"].astype(int)
+    runs["width"] = runs["width"].astype(int)
+    runs["seed"] = pd.to_numeric(runs["seed"], errors="coerce").astype("Int64")
+    loss = runs["task"].isin(LOSS_TASKS)
+    runs["score"] = np.where(loss, runs["eval_loss"], runs["eval_return"])
+    if not jobs.empty and "job_id" in jobs:
+        j = jobs.set_index("job_id")
+        runs["job_status"] = runs["job_id"].map(j["status"]) if "status" in j else None
+        runs["job_error"] = runs["job_id"].map(j["error"]) if "error" in j else None
+    else:
+        runs["job_status"] = None
+        runs["job_error"] = None
+    runs["sweep"] = sweep
+    return runs[list(RUN_COLUMNS) + ["curve"] * ("curve" in runs)]
+
+
+def _curves(runs: pd.DataFrame) -> pd.DataFrame:
+    base = ["run_id", "sweep", "task", "net", "arch", "layers", "seed"]
+    frames = []
+    if "curve" in runs:
+        for row in runs[base + ["curve"]].itertuples(index=False):
+            curve = _json(row.curve, None)
+            if not isinstance(curve, dict) or not curve:
+                continue
+            lengths = {len(v) for v in curve.values() if isinstance(v, list)}
+            if len(lengths) != 1:
+                continue
+            (n,) = lengths
+            frame = pd.DataFrame({k: pd.to_numeric(pd.Series(v, dtype=object), errors="coerce")
+                                  for k, v in curve.items() if isinstance(v, list)})
+            step_key = next((k for k in ("update", "epoch", "step") if k in frame), None)
+            frame["step"] = frame[step_key] if step_key else np.arange(n)
+            for k in base:
+                frame[k] = getattr(row, k)
+            frames.append(frame)
+    if not frames:
+        return pd.DataFrame({c: pd.Series(dtype=object) for c in base + ["step"]})
+    out = pd.concat(frames, ignore_index=True)
+    return out[base + ["step"] + [c for c in out.columns if c not in base + ["step"]]]
+
+
+def load(sources: Path | str | Sequence[Path | str]) -> Sweep:
+    """Read one or several ledgers (sweep folders or ``.sqlite`` files).
+
+    Runs of several sweeps are concatenated; ``sweep`` names each row's source
+    (the meta ``name``, else the folder name). A run present in two sources is
+    kept twice, once per sweep.
+    """
+    if isinstance(sources, (str, Path)):
+        sources = [sources]
+    runs, curves, jobs, meta, paths = [], [], [], {}, []
+    for source in sources:
+        path = ledger_path(source)
+        con = _connect(path)
+        try:
+            m = {k: _json(v) for k, v in con.execute("SELECT key, value FROM meta")} \
+                if "meta" in _tables(con) else {}
+            name = str(m.get("name") or path.parent.name)
+            if name in meta:
+                name = f"{name} ({path.parent})"
+            j = _read_table(con, "jobs")
+            r = _tidy_runs(_read_table(con, "runs"), j, name)
+        finally:
+            con.close()
+        meta[name] = m
+        paths.append(path)
+        curves.append(_curves(r))
+        runs.append(r.drop(columns=["curve"], errors="ignore"))
+        jobs.append(j.assign(sweep=name) if not j.empty else j)
+    runs_df = pd.concat(runs, ignore_index=True) if runs else pd.DataFrame(columns=RUN_COLUMNS)
+    curves_df = pd.concat([c for c in curves if not c.empty] or curves[:1], ignore_index=True)
+    jobs_df = pd.concat([j for j in jobs if not j.empty] or [pd.DataFrame()], ignore_index=True)
+    return Sweep(runs=runs_df, curves=curves_df, jobs=jobs_df, meta=meta, sources=paths)
+
+
+def load_runs(sources: Path | str | Sequence[Path | str]) -> pd.DataFrame:
+    """The tidy run table of :func:`load` alone."""
+    return load(sources).runs
+
+
+def scored(runs: pd.DataFrame) -> pd.DataFrame:
+    """The runs whose score enters the statistics: status in
+    :data:`SCORED_STATUSES` and a finite score."""
+    keep = runs["status"].isin(SCORED_STATUSES) & np.isfinite(runs["score"].astype(float))
+    return runs[keep]

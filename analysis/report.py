@@ -1,0 +1,369 @@
+"""The sweep report: every figure, table and test of a sweep in one document.
+
+:func:`write_report` reads one or several ledgers, builds the report once as a
+list of blocks (headings, paragraphs, tables, figures, code) and renders it
+twice: ``report.md`` (figures as files under ``figures/``) and a
+self-contained ``report.html`` (figures embedded as base64 PNG, no scripts,
+no external resources: it reads offline). Every figure is also saved as PNG
+and SVG under ``figures/``, every table as LaTeX under ``tables/``.
+
+Sections appear only for the tasks and nets present, so a cartpole-only
+sweep gets only cartpole sections, and an empty or all-failed ledger still
+gives a report that says so.
+"""
+from __future__ import annotations
+
+import base64
+import datetime as dt
+import html
+import json
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import pandas as pd
+from matplotlib.figure import Figure
+
+from analysis import figures, stats, tables
+from analysis.load import Sweep, load, nets_in, scored, tasks_in
+
+PNG_DPI = 110
+
+COMPARISONS = (("snn", "ann"), ("lsg", "sg"), ("snn", "popsan"))
+"""(x, y) net pairs for the probability that x beats y, where both are present."""
+
+BOOTSTRAP_REPS = 2000
+PERMUTATIONS = 10000
+SEED = 0
+"""Seed of every bootstrap and permutation test: same ledger, same report."""
+
+
+@dataclass
+class Block:
+    """One piece of the report. ``kind``: heading | para | table | figure | code | details."""
+
+    kind: str
+    text: str = ""
+    level: int = 2
+    df: pd.DataFrame | None = None
+    digits: dict[str, int] | int = 2
+    name: str = ""
+    png: bytes = b""
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9]+", "_", text.lower()).strip("_")
+
+
+def _time(ts) -> str:
+    try:
+        return dt.datetime.fromtimestamp(float(ts), dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+    except (TypeError, ValueError):
+        return str(ts) if ts is not None else "-"
+
+
+class _Builder:
+    """Collects blocks, saving figures and LaTeX tables as it goes."""
+
+    def __init__(self, out_dir: Path):
+        self.out_dir = out_dir
+        self.blocks: list[Block] = []
+        (out_dir / "figures").mkdir(parents=True, exist_ok=True)
+        (out_dir / "tables").mkdir(parents=True, exist_ok=True)
+
+    def heading(self, text: str, level: int = 2):
+        self.blocks.append(Block("heading", text, level=level))
+
+    def para(self, text: str):
+        self.blocks.append(Block("para", text))
+
+    def code(self, text: str, summary: str = ""):
+        self.blocks.append(Block("details" if summary else "code", text, name=summary))
+
+    def table(self, df: pd.DataFrame, name: str, caption: str, digits=2):
+        name = _slug(name)
+        (self.out_dir / "tables" / f"{name}.tex").write_text(
+            tables.to_latex(df, caption=caption, label=f"tab:{name}", digits=digits))
+        self.blocks.append(Block("table", caption, df=df, digits=digits, name=name))
+
+    def figure(self, fig: Figure, name: str, caption: str):
+        name = _slug(name)
+        png_path = self.out_dir / "figures" / f"{name}.png"
+        fig.savefig(png_path, dpi=PNG_DPI)
+        fig.savefig(self.out_dir / "figures" / f"{name}.svg")
+        self.blocks.append(Block("figure", caption, name=name, png=png_path.read_bytes()))
+
+
+# ---------------------------------------------------------------------------
+# Sections
+
+
+def _overview(b: _Builder, sweep: Sweep):
+    runs = sweep.runs
+    counts = runs["status"].value_counts().to_dict() if not runs.empty else {}
+    missing = int(counts.get("pending", 0))
+    parts = [f"{len(runs)} runs in {len(sweep.sources)} ledger(s): "
+             + (", ".join(f"{n} {s}" for s, n in sorted(counts.items())) or "none")
+             + "."]
+    if missing:
+        parts.append(f"**{missing} run{'s' if missing != 1 else ''} still missing** "
+                     "(status pending): this sweep is "
+                     "incomplete, and its statistics cover the finished runs only.")
+    if scored(runs).empty:
+        parts.append("No run has a score yet, so there are no figures or statistics.")
+    b.para(" ".join(parts))
+    b.para("Sources: " + ", ".join(f"`{p}`" for p in sweep.sources))
+    if not runs.empty:
+        b.table(tables.status_table(runs), "run_status", "Runs by status", digits=0)
+
+
+def _provenance(b: _Builder, sweep: Sweep):
+    b.heading("Provenance")
+    for name, meta in sweep.meta.items():
+        if len(sweep.meta) > 1:
+            b.heading(f"Sweep `{name}`", 3)
+        if not meta:
+            b.para("The ledger has no `meta` table.")
+            continue
+        command = meta.get("command")
+        rows = [
+            ("name", meta.get("name", name)),
+            ("command", " ".join(map(str, command)) if isinstance(command, list) else command),
+            ("git commit", f"{meta.get('git_commit', '-')}"
+                           + (" (dirty working tree)" if meta.get("git_dirty") else "")),
+            ("device", meta.get("device")),
+            ("machine", json.dumps(meta.get("machine")) if isinstance(meta.get("machine"), dict)
+             else meta.get("machine")),
+            ("created", _time(meta.get("created_at"))),
+            ("updated", _time(meta.get("updated_at"))),
+        ]
+        versions = meta.get("versions")
+        if isinstance(versions, dict):
+            rows += [(f"version {k}", v) for k, v in sorted(versions.items())]
+        b.table(pd.DataFrame(rows, columns=["key", "value"]).astype(str),
+                f"provenance_{name}", f"Provenance of {name}")
+        if meta.get("config") is not None:
+            b.code(json.dumps(meta["config"], indent=2, sort_keys=True), "Resolved config")
+
+
+def _task_section(b: _Builder, sweep: Sweep, task: str):
+    runs = sweep.runs[sweep.runs["task"] == task]
+    ok = scored(runs)
+    title = figures.task_title(task)
+    b.heading(title)
+    if ok.empty:
+        b.para(f"No scored run of {title} yet.")
+        return
+    nets = nets_in(ok)
+    score = "validation loss (eval_loss, lower is better)" if task == "tracking" \
+        else "evaluation return (eval_return, higher is better)"
+    b.para(f"Score: {score}. Networks: {', '.join(figures.net_title(n) for n in nets)}. "
+           f"{len(ok)} scored runs.")
+
+    b.heading("Figures", 3)
+    b.figure(figures.score_vs_architecture(runs, task), f"{task}_score_vs_architecture",
+             f"{title}: median (dot) and Q1-Q3 (bar) over seeds per architecture "
+             "(paper Figs. 4 and 6).")
+    if task == "tracking" and {"sg", "lsg"} & set(nets):
+        b.figure(figures.tracking_loss_vs_params(runs, task,
+                                                 [n for n in ("sg", "lsg") if n in nets]),
+                 f"{task}_loss_vs_params",
+                 f"{title}: validation loss against parameters, SG vs LSG (paper Fig. 7).")
+    else:
+        b.figure(figures.score_vs_params(runs, task), f"{task}_score_vs_params",
+                 f"{title}: score against parameters, colour = layers "
+                 "(1 green, 2 blue, 4 purple; paper Figs. 5 and 6).")
+    if {"snn", "popsan"} <= set(nets):
+        b.figure(figures.popsan_boxplots(runs, task), f"{task}_popsan_boxplots",
+                 f"{title}: our SNN vs PopSAN, best topology at each depth (paper Fig. 8).")
+    b.figure(figures.learning_curves(sweep.curves, runs, task), f"{task}_learning_curves",
+             f"{title}: learning curves of the best 3 topologies per net, "
+             "median and Q1-Q3 over seeds.")
+
+    b.heading("Tables", 3)
+    best = tables.best_table(runs)
+    b.table(best.drop(columns=["task"]), f"{task}_best", f"{title}: best topology per net by median "
+            "(paper Tables 3 and 4)", digits={"n": 0, "layers": 0})
+    if {"snn", "popsan"} <= set(nets):
+        b.table(tables.popsan_table(runs, task), f"{task}_popsan_ratio",
+                f"{title}: median ratio of our SNN to PopSAN (paper Fig. 8)",
+                digits={"layers": 0})
+
+    b.heading("Statistics", 3)
+    summ = stats.summary(runs, reps=BOOTSTRAP_REPS, seed=SEED)
+    b.table(summ.drop(columns=["task"]), f"{task}_summary",
+            f"{title}: per (net, topology) quartiles and IQM with 95% stratified-bootstrap CI "
+            f"({BOOTSTRAP_REPS} resamples, seed {SEED})",
+            digits={"layers": 0, "width": 0, "n_params": 0, "n": 0})
+    for x, y in COMPARISONS:
+        if not {x, y} <= set(nets):
+            continue
+        xt, yt = figures.net_title(x), figures.net_title(y)
+        same = stats.improvement_same_topology(runs, task, x, y, BOOTSTRAP_REPS, SEED)
+        if not same.empty:
+            b.table(same.drop(columns=["task"]), f"{task}_poi_{x}_{y}_topology",
+                    f"{title}: P({xt} beats {yt}) at the same topology, 95% bootstrap CI",
+                    digits={"n_": 0})
+        matched = stats.improvement_matched_params(runs, task, x, y, reps=BOOTSTRAP_REPS,
+                                                   seed=SEED)
+        if not matched.empty:
+            b.table(matched.drop(columns=["task"]), f"{task}_poi_{x}_{y}_params",
+                    f"{title}: P({xt} beats {yt}) at matched parameter count "
+                    "(half-decade bins, all runs of a bin pooled), 95% bootstrap CI",
+                    digits={"n_": 0, "bin_": 0})
+    depth = stats.depth_claim_test(runs, permutations=PERMUTATIONS, seed=SEED)
+    if not depth.empty:
+        b.table(depth.drop(columns=["task"]), f"{task}_depth_test",
+                f"{title}: test of 'SNNs do best with 1 layer, ANNs with more'",
+                digits={"widths": 0, "p": 4})
+        b.para("Depth test: per net, effect = mean over widths of median(2 and 4 layers) - "
+               "median(1 layer), in better-is-positive units; p from a one-sided permutation "
+               f"test ({PERMUTATIONS} permutations, seed {SEED}) that shuffles the 1-layer / "
+               "deeper labels within each width, against the direction the paper claims for "
+               "that net. The `claim` row is the intersection-union test of both directions "
+               "(p = the larger p).")
+
+
+def _runtime(b: _Builder, sweep: Sweep):
+    rt = tables.runtime_table(sweep.runs)
+    if rt.empty:
+        return
+    b.heading("Runtime (paper Table 2)")
+    b.para("Seconds per run, mean and std over the runs of each architecture (all nets of a "
+           "task pooled); runs of one job share its timing. The paper's numbers were measured "
+           "on a GPU with Isaac Gym (Cartpole, Ant) and MuJoCo (Ant-v4).")
+    for task in rt.columns.get_level_values("task").unique():
+        sub = rt[task].dropna(how="all")
+        b.table(sub, f"runtime_{task}", f"{figures.task_title(task)}: runtime (s)")
+
+
+def _problems(b: _Builder, sweep: Sweep):
+    runs = sweep.runs
+    b.heading("Failed and diverged runs")
+    prob = tables.problems_table(runs) if not runs.empty else pd.DataFrame()
+    if prob.empty:
+        b.para("None.")
+    else:
+        b.table(prob, "problems", "Diverged and failed runs with their reasons", digits=0)
+    jobs = sweep.jobs
+    if not jobs.empty and "error" in jobs:
+        failed = jobs[jobs["error"].notna() & (jobs["error"].astype(str).str.strip() != "")]
+        for row in failed.itertuples(index=False):
+            b.code(str(row.error), f"Job {row.job_id} ({getattr(row, 'status', '?')}): "
+                                   "last traceback")
+
+
+def _methods(b: _Builder):
+    b.heading("Methods")
+    b.para("Quartiles use linear interpolation (numpy's default). IQM is the mean of the "
+           "middle 50% of seeds (25% trimmed each side). Confidence intervals are percentile "
+           "intervals of a bootstrap that resamples seeds with replacement within each stratum "
+           "(topology, net). Probability of improvement is P(X > Y) + P(X = Y)/2 over all pairs "
+           "of runs (Mann-Whitney U / nm); for a loss, lower counts as better. Diverged runs "
+           "count with their score where they have one; failed and pending runs do not count.")
+
+
+# ---------------------------------------------------------------------------
+# Rendering
+
+
+def _inline_md_to_html(text: str) -> str:
+    text = html.escape(text)
+    text = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", text)
+    return re.sub(r"`(.+?)`", r"<code>\1</code>", text)
+
+
+def _render_md(blocks: Sequence[Block]) -> str:
+    out = []
+    for bl in blocks:
+        if bl.kind == "heading":
+            out.append("#" * bl.level + " " + bl.text + "\n")
+        elif bl.kind == "para":
+            out.append(bl.text + "\n")
+        elif bl.kind == "table":
+            out.append(f"*{bl.text}* (LaTeX: `tables/{bl.name}.tex`)\n\n"
+                       + tables.to_markdown(bl.df, bl.digits))
+        elif bl.kind == "figure":
+            out.append(f"![{bl.text}](figures/{bl.name}.png)\n\n*{bl.text}* "
+                       f"([SVG](figures/{bl.name}.svg))\n")
+        elif bl.kind == "code":
+            out.append("```\n" + bl.text + "\n```\n")
+        elif bl.kind == "details":
+            out.append(f"<details><summary>{html.escape(bl.name)}</summary>\n\n```\n{bl.text}\n"
+                       "```\n\n</details>\n")
+    return "\n".join(out)
+
+
+_CSS = """
+body { font-family: system-ui, sans-serif; max-width: 1300px; margin: 1em auto; padding: 0 1em;
+       color: #222; }
+h1 { border-bottom: 2px solid #444; } h2 { border-bottom: 1px solid #aaa; margin-top: 1.6em; }
+table { border-collapse: collapse; margin: 0.3em 0 1.2em; font-size: 0.85em; }
+th, td { border: 1px solid #ccc; padding: 2px 6px; } th { background: #f0f0f0; }
+td.num { text-align: right; font-variant-numeric: tabular-nums; }
+figure { margin: 0.5em 0 1.5em; } figure img { max-width: 100%; }
+figcaption, .caption { font-style: italic; color: #444; margin: 0.2em 0; }
+pre { background: #f6f6f6; padding: 0.6em; overflow-x: auto; font-size: 0.8em; }
+"""
+
+
+def _render_html(blocks: Sequence[Block], title: str) -> str:
+    out = []
+    for bl in blocks:
+        if bl.kind == "heading":
+            out.append(f"<h{bl.level}>{_inline_md_to_html(bl.text)}</h{bl.level}>")
+        elif bl.kind == "para":
+            out.append(f"<p>{_inline_md_to_html(bl.text)}</p>")
+        elif bl.kind == "table":
+            out.append(f'<p class="caption">{html.escape(bl.text)}</p>'
+                       + tables.to_html(bl.df, bl.digits))
+        elif bl.kind == "figure":
+            data = base64.b64encode(bl.png).decode("ascii")
+            out.append(f'<figure><img alt="{html.escape(bl.text)}" '
+                       f'src="data:image/png;base64,{data}"><figcaption>'
+                       f"{html.escape(bl.text)}</figcaption></figure>")
+        elif bl.kind == "code":
+            out.append(f"<pre>{html.escape(bl.text)}</pre>")
+        elif bl.kind == "details":
+            out.append(f"<details><summary>{html.escape(bl.name)}</summary>"
+                       f"<pre>{html.escape(bl.text)}</pre></details>")
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body>\n"
+            + "\n".join(out) + "\n</body></html>\n")
+
+
+def write_report(sweep_dir: Path | str | Sequence[Path | str],
+                 out_dir: Path | str | None = None) -> Path:
+    """Write ``report.html`` and ``report.md`` for one or several sweeps.
+
+    ``sweep_dir``: a sweep folder (holding ``ledger.sqlite``), a ledger file,
+    or a list of them. ``out_dir``: default the (first) sweep folder. Also
+    writes ``figures/*.png|svg`` and ``tables/*.tex`` there. Returns the path of
+    ``report.html``.
+    """
+    sources = [sweep_dir] if isinstance(sweep_dir, (str, Path)) else list(sweep_dir)
+    sweep = load(sources)
+    if out_dir is None:
+        first = Path(sources[0])
+        out_dir = first if first.is_dir() else first.parent
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    names = ", ".join(sweep.meta) or "sweep"
+    b = _Builder(out_dir)
+    b.heading(f"Sweep report: {names}", 1)
+    b.para(f"Generated {_time(dt.datetime.now(dt.timezone.utc).timestamp())} by "
+           "`python -m analysis`.")
+    _overview(b, sweep)
+    for task in tasks_in(sweep.runs):
+        _task_section(b, sweep, task)
+    _runtime(b, sweep)
+    _problems(b, sweep)
+    _provenance(b, sweep)
+    _methods(b)
+
+    (out_dir / "report.md").write_text(_render_md(b.blocks))
+    html_path = out_dir / "report.html"
+    html_path.write_text(_render_html(b.blocks, f"Sweep report: {names}"))
+    return html_path

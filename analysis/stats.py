@@ -1,0 +1,351 @@
+"""Statistics on per-seed scores, as pure functions (rliable style).
+
+Array functions take numpy arrays and return numbers or arrays; their
+docstrings give the shapes. The table functions at the end apply them to the
+tidy run table of :mod:`analysis.load` and return DataFrames. Every random
+procedure takes a ``seed`` and draws from its own ``numpy.random.Generator``,
+so the same ledger always gives the same report.
+
+Orientation: the array functions treat larger as better. For a loss, pass the
+negated loss (:func:`oriented` does this for a task).
+"""
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import pandas as pd
+
+from analysis.load import NET_ORDER, higher_is_better, scored
+
+# ---------------------------------------------------------------------------
+# Point estimates
+
+
+def quartiles(x: np.ndarray) -> tuple[float, float, float]:
+    """First quartile, median and third quartile of ``x: [n]``.
+
+    Linear interpolation between order statistics (numpy's default, the
+    "type 7" estimator; matplotlib's boxplot uses the same).
+    ``quartiles([1, 2, 3, 4]) == (1.75, 2.5, 3.25)``. NaN for an empty array.
+    """
+    x = np.asarray(x, dtype=float).ravel()
+    if x.size == 0:
+        return (np.nan, np.nan, np.nan)
+    q1, q2, q3 = np.percentile(x, [25, 50, 75])
+    return float(q1), float(q2), float(q3)
+
+
+def iqm(x: np.ndarray) -> np.ndarray | float:
+    """Interquartile mean over the last axis of ``x: [..., n]`` -> ``[...]``:
+    the mean of the middle values after cutting ``floor(n / 4)`` from each end
+    (exactly ``scipy.stats.trim_mean(x, 0.25, axis=-1)``, as rliable).
+
+    ``iqm([1, 2, 3, 4, 5, 6, 7, 8]) == 4.5`` (mean of 3, 4, 5, 6). NaN if n = 0.
+    """
+    x = np.sort(np.asarray(x, dtype=float), axis=-1)
+    n = x.shape[-1]
+    if n == 0:
+        return np.full(x.shape[:-1], np.nan) if x.ndim > 1 else np.nan
+    cut = int(0.25 * n)
+    out = x[..., cut:n - cut].mean(axis=-1)
+    return float(out) if out.ndim == 0 else out
+
+
+def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray | float:
+    """P(X > Y) + 1/2 P(X = Y) for ``x: [..., n]`` and ``y: [..., m]`` runs -> ``[...]``.
+
+    The Mann-Whitney U statistic of x over y divided by n*m: the chance that a
+    random run of X scores better than a random run of Y (rliable's
+    probability of improvement for one task). ``x = [1, 2], y = [0, 2]``
+    gives (1 + 1 + 0 + 0.5) / 4 = 0.625. Leading axes broadcast (bootstrap
+    replicates).
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if x.shape[-1] == 0 or y.shape[-1] == 0:
+        return np.nan
+    diff = x[..., :, None] - y[..., None, :]  # [..., n, m]
+    out = ((diff > 0).sum(axis=(-2, -1)) + 0.5 * (diff == 0).sum(axis=(-2, -1))) \
+        / (x.shape[-1] * y.shape[-1])
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def mean_probability_of_improvement(xs: Sequence[np.ndarray], ys: Sequence[np.ndarray]):
+    """Mean over strata s of P(X_s > Y_s): rliable's average probability of
+    improvement across tasks. ``xs[s]: [..., n_s]``, ``ys[s]: [..., m_s]`` -> ``[...]``."""
+    out = np.mean([probability_of_improvement(x, y) for x, y in zip(xs, ys)], axis=0)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+# ---------------------------------------------------------------------------
+# Bootstrap
+
+
+def stratified_bootstrap(
+    strata: Sequence[np.ndarray],
+    statistic: Callable[..., np.ndarray],
+    reps: int = 2000,
+    seed: int = 0,
+) -> np.ndarray:
+    """Bootstrap replicates of ``statistic(*strata)``, resampling runs with
+    replacement within each stratum independently (rliable's stratified
+    bootstrap; a stratum is a task, or here a (net, topology)).
+
+    ``strata[s]: [n_s]`` (sizes may differ). ``statistic`` receives the
+    resampled strata as separate ``[reps, n_s]`` arrays and returns
+    ``[reps]`` (every statistic here reduces the last axis). Returns
+    ``[reps]``; the same ``seed`` gives the same replicates.
+    """
+    rng = np.random.default_rng(seed)
+    strata = [np.asarray(s, dtype=float).ravel() for s in strata]
+    resampled = [s[rng.integers(0, len(s), size=(reps, len(s)))] for s in strata]
+    return np.asarray(statistic(*resampled), dtype=float)
+
+
+def bootstrap_ci(
+    strata: Sequence[np.ndarray],
+    statistic: Callable[..., np.ndarray],
+    reps: int = 2000,
+    alpha: float = 0.05,
+    seed: int = 0,
+) -> tuple[float, float, float]:
+    """``(estimate, low, high)``: ``statistic(*strata)`` and its percentile
+    (1 - alpha) stratified-bootstrap interval. ``strata[s]: [n_s]``; see
+    :func:`stratified_bootstrap` for ``statistic``. NaN bounds if
+    ``reps <= 0`` or a stratum is empty."""
+    strata = [np.asarray(s, dtype=float).ravel() for s in strata]
+    estimate = float(statistic(*strata))
+    if reps <= 0 or any(len(s) == 0 for s in strata):
+        return estimate, np.nan, np.nan
+    reps_ = stratified_bootstrap(strata, statistic, reps=reps, seed=seed)
+    low, high = np.percentile(reps_, [100 * alpha / 2, 100 * (1 - alpha / 2)])
+    return estimate, float(low), float(high)
+
+
+# ---------------------------------------------------------------------------
+# Permutation test of a depth effect
+
+
+def depth_effect(strata: Sequence[tuple[np.ndarray, np.ndarray]]) -> float:
+    """Mean over strata of median(deeper) - median(one layer).
+
+    ``strata[s] = (shallow: [n_s], deep: [m_s])``: the scores of the 1-layer
+    and of the deeper (2 and 4 layer) networks of one width s. Larger-is-better
+    scores: a positive effect means deeper is better.
+    """
+    return float(np.mean([np.median(d) - np.median(s) for s, d in strata]))
+
+
+def depth_permutation_test(
+    strata: Sequence[tuple[np.ndarray, np.ndarray]],
+    alternative: str,
+    permutations: int = 10000,
+    seed: int = 0,
+) -> tuple[float, float]:
+    """Stratified permutation test of :func:`depth_effect`; ``(effect, p)``.
+
+    Null hypothesis: within each width the depth does not matter, so the
+    1-layer / deeper labels are exchangeable among that width's runs. Labels
+    are permuted within each stratum (width) only, which keeps the width
+    effect out of the test. ``alternative``: ``"deeper"`` (H1: effect > 0,
+    deeper is better) or ``"shallower"`` (H1: effect < 0, one layer is
+    better). ``p = (1 + #{effect_perm at least as extreme}) / (1 + permutations)``,
+    an exact-size Monte Carlo p-value. ``strata[s] = (shallow: [n_s], deep: [m_s])``.
+    """
+    if alternative not in ("deeper", "shallower"):
+        raise ValueError(f"alternative must be 'deeper' or 'shallower', not {alternative!r}")
+    strata = [(np.asarray(s, float), np.asarray(d, float)) for s, d in strata
+              if len(s) and len(d)]
+    if not strata:
+        return np.nan, np.nan
+    observed = depth_effect(strata)
+    rng = np.random.default_rng(seed)
+    total = np.zeros(permutations)
+    for shallow, deep in strata:
+        pooled = np.concatenate([shallow, deep])
+        perm = rng.permuted(np.tile(pooled, (permutations, 1)), axis=1)  # [P, n+m]
+        k = len(shallow)
+        total += np.median(perm[:, k:], axis=1) - np.median(perm[:, :k], axis=1)
+    null = total / len(strata)
+    # A small tolerance so that ties with the observed value count as extreme.
+    tol = 1e-12 * max(1.0, abs(observed))
+    if alternative == "deeper":
+        extreme = (null >= observed - tol).sum()
+    else:
+        extreme = (null <= observed + tol).sum()
+    return observed, float((1 + extreme) / (1 + permutations))
+
+
+# ---------------------------------------------------------------------------
+# Tables over the tidy run table
+
+
+def oriented(scores: np.ndarray, task: str) -> np.ndarray:
+    """``scores: [n]`` turned larger-is-better for ``task`` (a loss is negated)."""
+    scores = np.asarray(scores, dtype=float)
+    return scores if higher_is_better(task) else -scores
+
+
+def summary(runs: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFrame:
+    """Per (task, net, arch): runs, quartiles, IQM and its 95% bootstrap CI.
+
+    ``runs``: the tidy run table. Only scored runs count
+    (:func:`analysis.load.scored`). Columns: ``task, net, arch, layers, width,
+    n_params, n, q1, median, q3, iqm, iqm_low, iqm_high``. The bootstrap of
+    each group uses ``seed`` plus the group's index, so groups are independent
+    yet reproducible.
+    """
+    cols = ["task", "net", "arch", "layers", "width", "n_params", "n", "q1",
+            "median", "q3", "iqm", "iqm_low", "iqm_high"]
+    ok = scored(runs)
+    rows = []
+    for i, ((task, net, arch), g) in enumerate(ok.groupby(["task", "net", "arch"], sort=True)):
+        x = g["score"].to_numpy(float)
+        q1, med, q3 = quartiles(x)
+        est, low, high = bootstrap_ci([x], iqm, reps=reps, seed=seed + i)
+        rows.append(dict(task=task, net=net, arch=arch, layers=int(g["layers"].iloc[0]),
+                         width=int(g["width"].iloc[0]),
+                         n_params=float(g["n_params"].median()), n=len(x), q1=q1,
+                         median=med, q3=q3, iqm=est, iqm_low=low, iqm_high=high))
+    out = pd.DataFrame(rows, columns=cols)
+    net_rank = {n: i for i, n in enumerate(NET_ORDER)}
+    out["_net"] = out["net"].map(lambda n: net_rank.get(n, len(net_rank)))
+    return out.sort_values(["task", "_net", "net", "width", "layers", "arch"]) \
+        .drop(columns="_net").reset_index(drop=True)
+
+
+def _scores(runs: pd.DataFrame, task: str, net: str, arch: str | None = None) -> np.ndarray:
+    sel = runs[(runs["task"] == task) & (runs["net"] == net)]
+    if arch is not None:
+        sel = sel[sel["arch"] == arch]
+    return oriented(sel["score"].to_numpy(float), task)
+
+
+def improvement_same_topology(
+    runs: pd.DataFrame, task: str, x_net: str = "snn", y_net: str = "ann",
+    reps: int = 2000, seed: int = 0,
+) -> pd.DataFrame:
+    """P(x_net beats y_net) at each topology run by both, and their mean.
+
+    One row per shared arch (``poi, low, high`` with a bootstrap CI over the
+    two nets' seeds) and a last row ``arch = "all (mean)"``: the mean over
+    topologies, with a bootstrap stratified by topology and net. Orientation
+    follows the task (for a loss, "beats" means a lower loss).
+    """
+    ok = scored(runs[runs["task"] == task])
+    archs = sorted(set(ok.loc[ok["net"] == x_net, "arch"]) & set(ok.loc[ok["net"] == y_net, "arch"]),
+                   key=lambda a: (ok.loc[ok["arch"] == a, "width"].iloc[0],
+                                  ok.loc[ok["arch"] == a, "layers"].iloc[0]))
+    rows, xs, ys = [], [], []
+    for i, arch in enumerate(archs):
+        x, y = _scores(ok, task, x_net, arch), _scores(ok, task, y_net, arch)
+        xs.append(x)
+        ys.append(y)
+        est, low, high = bootstrap_ci([x, y], probability_of_improvement, reps=reps, seed=seed + i)
+        rows.append(dict(task=task, arch=arch, n_x=len(x), n_y=len(y), poi=est, low=low, high=high))
+    if archs:
+        k = len(archs)
+        est, low, high = bootstrap_ci(
+            xs + ys, lambda *s: mean_probability_of_improvement(s[:k], s[k:]),
+            reps=reps, seed=seed + len(archs))
+        rows.append(dict(task=task, arch="all (mean)", n_x=sum(map(len, xs)),
+                         n_y=sum(map(len, ys)), poi=est, low=low, high=high))
+    return pd.DataFrame(rows, columns=["task", "arch", "n_x", "n_y", "poi", "low", "high"])
+
+
+def parameter_bins(n_params: np.ndarray, per_decade: int = 2) -> np.ndarray:
+    """Bin index of each count in ``n_params: [n]``: ``floor(per_decade * log10(n))``.
+
+    With ``per_decade = 2`` the bins are half decades ([10^2, 10^2.5), ...), a
+    factor of ~3.2: networks in one bin count as having matched size.
+    """
+    return np.floor(per_decade * np.log10(np.asarray(n_params, dtype=float))).astype(int)
+
+
+def improvement_matched_params(
+    runs: pd.DataFrame, task: str, x_net: str = "snn", y_net: str = "ann",
+    per_decade: int = 2, reps: int = 2000, seed: int = 0,
+) -> pd.DataFrame:
+    """P(x_net beats y_net) among networks of matched parameter count.
+
+    Runs are grouped into log-spaced parameter bins (:func:`parameter_bins`);
+    within a bin all runs of each net are pooled, whatever their depth and
+    width, and a random x run is compared with a random y run. This asks the
+    question of the paper's Fig. 5 ("by fixing the number of parameters")
+    without picking a winner per bin. One row per bin holding both nets
+    (``bin_low, bin_high`` in parameters) and a last row ``bin = "all (mean)"``:
+    the mean over bins, bootstrap stratified by bin and net.
+    """
+    ok = scored(runs[runs["task"] == task])
+    ok = ok[np.isfinite(ok["n_params"].astype(float)) & (ok["n_params"] > 0)]
+    ok = ok.assign(_bin=parameter_bins(ok["n_params"].to_numpy(), per_decade))
+    bins = sorted(set(ok.loc[ok["net"] == x_net, "_bin"]) & set(ok.loc[ok["net"] == y_net, "_bin"]))
+    rows, xs, ys = [], [], []
+    for i, b in enumerate(bins):
+        in_bin = ok[ok["_bin"] == b]
+        x, y = _scores(in_bin, task, x_net), _scores(in_bin, task, y_net)
+        xs.append(x)
+        ys.append(y)
+        est, low, high = bootstrap_ci([x, y], probability_of_improvement, reps=reps, seed=seed + i)
+        rows.append(dict(task=task, bin=str(b), bin_low=10 ** (b / per_decade),
+                         bin_high=10 ** ((b + 1) / per_decade), n_x=len(x), n_y=len(y),
+                         poi=est, low=low, high=high))
+    if bins:
+        k = len(bins)
+        est, low, high = bootstrap_ci(
+            xs + ys, lambda *s: mean_probability_of_improvement(s[:k], s[k:]),
+            reps=reps, seed=seed + len(bins))
+        rows.append(dict(task=task, bin="all (mean)", bin_low=np.nan, bin_high=np.nan,
+                         n_x=sum(map(len, xs)), n_y=sum(map(len, ys)), poi=est, low=low, high=high))
+    return pd.DataFrame(rows, columns=["task", "bin", "bin_low", "bin_high", "n_x", "n_y",
+                                       "poi", "low", "high"])
+
+
+EXPECTED_DEPTH = {"ann": "deeper"}
+"""The paper's claim per net: ANNs do best deeper; every spiking net (snn,
+popsan, sg, lsg) does best with one layer."""
+
+
+def depth_strata(runs: pd.DataFrame, task: str, net: str) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per width run at 1 layer and deeper: ``(shallow: [n], deep: [m])``
+    larger-is-better scores of ``net`` on ``task`` (input of
+    :func:`depth_permutation_test`)."""
+    ok = scored(runs[(runs["task"] == task) & (runs["net"] == net)])
+    strata = []
+    for _, g in ok.groupby("width", sort=True):
+        s = oriented(g.loc[g["layers"] == 1, "score"].to_numpy(float), task)
+        d = oriented(g.loc[g["layers"] > 1, "score"].to_numpy(float), task)
+        if len(s) and len(d):
+            strata.append((s, d))
+    return strata
+
+
+def depth_claim_test(runs: pd.DataFrame, permutations: int = 10000, seed: int = 0) -> pd.DataFrame:
+    """Test "SNNs do best with 1 layer, ANNs with more" per task.
+
+    Per (task, net): :func:`depth_permutation_test` of the depth effect
+    (mean over widths of median(2 and 4 layers) - median(1 layer), in
+    larger-is-better units) against the one-sided alternative the paper
+    claims for that net (:data:`EXPECTED_DEPTH`). Then per task holding both
+    ``ann`` and a spiking ``snn``, a row ``net = "claim"`` whose p-value is the
+    larger of the two: an intersection-union test, valid at level alpha for the
+    joint claim without a multiplicity correction. Columns: ``task, net,
+    alternative, widths, effect, p``.
+    """
+    rows = []
+    for t_i, task in enumerate(sorted(runs["task"].dropna().unique())):
+        per_net = {}
+        for n_i, net in enumerate(sorted(runs.loc[runs["task"] == task, "net"].dropna().unique())):
+            strata = depth_strata(runs, task, net)
+            if not strata:
+                continue
+            alt = EXPECTED_DEPTH.get(net, "shallower")
+            effect, p = depth_permutation_test(strata, alt, permutations, seed + 100 * t_i + n_i)
+            per_net[net] = p
+            rows.append(dict(task=task, net=net, alternative=alt, widths=len(strata),
+                             effect=effect, p=p))
+        if "ann" in per_net and "snn" in per_net:
+            rows.append(dict(task=task, net="claim", alternative="snn shallower and ann deeper",
+                             widths=np.nan, effect=np.nan, p=max(per_net["ann"], per_net["snn"])))
+    return pd.DataFrame(rows, columns=["task", "net", "alternative", "widths", "effect", "p"])

@@ -1,0 +1,234 @@
+"""The paper's tables as DataFrames, and their Markdown and LaTeX renderings.
+
+Each table function takes the tidy run table of :mod:`analysis.load` and
+returns a DataFrame with a ``paper`` column (or columns) wherever the paper
+gives a number; the paper's numbers come from ``paper_values.yaml`` beside
+this file, which cites the table each one is from. :func:`to_markdown` and
+:func:`to_latex` render any of them (no tabulate or Jinja2 needed).
+"""
+from __future__ import annotations
+
+import functools
+import html
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from analysis.figures import net_title, popsan_comparison, task_title
+from analysis.load import arch_order, higher_is_better, nets_in, scored, tasks_in
+from analysis.stats import quartiles, summary
+
+PAPER_VALUES = Path(__file__).with_name("paper_values.yaml")
+
+
+@functools.cache
+def paper_values() -> dict:
+    """The paper's numbers (``paper_values.yaml``): keys ``runtime``, ``best``,
+    ``popsan_ratio``."""
+    with open(PAPER_VALUES) as f:
+        return yaml.safe_load(f)
+
+
+def runtime_table(runs: pd.DataFrame) -> pd.DataFrame:
+    """Paper Table 2: per architecture (rows, Table 2's order, then ``Total``)
+    and task, the mean and std over runs of the training and evaluation
+    seconds, all nets of a task pooled, beside the paper's.
+
+    Columns: a MultiIndex ``(task, phase, stat)`` with phase ``train`` /
+    ``eval`` and stat ``mean, std, paper mean, paper std``. Runs without a
+    timing (pending, failed) are left out. NaN where there is nothing.
+    """
+    timed = runs[np.isfinite(runs["train_seconds"].astype(float))
+                 | np.isfinite(runs["eval_seconds"].astype(float))]
+    tasks = tasks_in(timed)
+    archs = arch_order(timed) if not timed.empty else []
+    rows = archs + ["Total"]
+    cols = pd.MultiIndex.from_tuples(
+        [(t, ph, st) for t in tasks for ph in ("train", "eval")
+         for st in ("mean", "std", "paper mean", "paper std")], names=["task", "phase", "stat"])
+    out = pd.DataFrame(np.nan, index=pd.Index(rows, name="architecture"), columns=cols)
+    paper = paper_values()["runtime"]
+    for task in tasks:
+        t = timed[timed["task"] == task]
+        for row in rows:
+            sel = t if row == "Total" else t[t["arch"] == row]
+            for i, (ph, col) in enumerate((("train", "train_seconds"), ("eval", "eval_seconds"))):
+                v = sel[col].to_numpy(float)
+                v = v[np.isfinite(v)]
+                if v.size:
+                    out.loc[row, (task, ph, "mean")] = v.mean()
+                    out.loc[row, (task, ph, "std")] = v.std(ddof=1) if v.size > 1 else np.nan
+                p = paper.get(task, {}).get(row)
+                if p is not None:
+                    out.loc[row, (task, ph, "paper mean")] = p[2 * i]
+                    out.loc[row, (task, ph, "paper std")] = p[2 * i + 1]
+    out = out.dropna(how="all")
+    return out
+
+
+def best_table(runs: pd.DataFrame) -> pd.DataFrame:
+    """Paper Tables 3 and 4: per task and net, the topology with the best median
+    score (highest return, lowest loss) over its seeds, its layers, quartiles
+    and IQM, beside the paper's best layers and score.
+
+    Columns: ``task, net, arch, layers, n, median, q1, q3, iqm, paper layers,
+    paper score``.
+    """
+    cols = ["task", "net", "arch", "layers", "n", "median", "q1", "q3", "iqm",
+            "paper layers", "paper score"]
+    summ = summary(runs, reps=0) if not scored(runs).empty else pd.DataFrame()
+    paper = paper_values()["best"]
+    rows = []
+    for task in tasks_in(scored(runs)):
+        for net in nets_in(scored(runs[runs["task"] == task])):
+            s = summ[(summ["task"] == task) & (summ["net"] == net)]
+            best = s.loc[s["median"].idxmax() if higher_is_better(task) else s["median"].idxmin()]
+            p = paper.get(task, {}).get(net, {})
+            rows.append({"task": task, "net": net, "arch": best["arch"], "layers": best["layers"],
+                         "n": best["n"], "median": best["median"], "q1": best["q1"],
+                         "q3": best["q3"], "iqm": best["iqm"],
+                         "paper layers": p.get("layers", np.nan),
+                         "paper score": p.get("score", np.nan)})
+    return pd.DataFrame(rows, columns=cols)
+
+
+def popsan_table(runs: pd.DataFrame, task: str = "ant_v4") -> pd.DataFrame:
+    """Paper Fig. 8's ratios: per number of layers (1, 2), our best SNN's and
+    PopSAN's best median return and the ratio, beside the paper's ratio
+    (4.4x at 1 layer, 1.8x at 2)."""
+    comp = popsan_comparison(runs, task)
+    paper = paper_values()["popsan_ratio"].get(task, {})
+    comp["paper ratio"] = comp["layers"].map(lambda n: paper.get(int(n), np.nan))
+    return comp
+
+
+def status_table(runs: pd.DataFrame) -> pd.DataFrame:
+    """Runs per task and net by status (``ok, diverged, failed, pending`` and any
+    other), with a total column."""
+    if runs.empty:
+        return pd.DataFrame(columns=["task", "net", "total"])
+    t = pd.crosstab([runs["task"], runs["net"]], runs["status"])
+    order = [s for s in ("ok", "diverged", "failed", "pending") if s in t] + \
+        sorted(set(t.columns) - {"ok", "diverged", "failed", "pending"})
+    t = t[order]
+    t["total"] = t.sum(axis=1)
+    return t.reset_index()
+
+
+def problems_table(runs: pd.DataFrame) -> pd.DataFrame:
+    """The diverged and failed runs with their reasons: ``task, net, arch, seed,
+    status, reason, job_error`` (last line of the job's traceback)."""
+    bad = runs[runs["status"].isin(["diverged", "failed"])]
+
+    def last_line(text):
+        if not isinstance(text, str) or not text.strip():
+            return ""
+        return text.strip().splitlines()[-1]
+
+    out = bad.assign(job_error=bad["job_error"].map(last_line))
+    return out[["task", "net", "arch", "seed", "status", "reason", "job_error"]] \
+        .sort_values(["task", "net", "arch", "seed"]).reset_index(drop=True)
+
+
+# ---------------------------------------------------------------------------
+# Rendering
+
+
+def _cell(v, digits: int) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, (float, np.floating)):
+        if math.isnan(v):
+            return "-"
+        if digits == 0 or (float(v).is_integer() and abs(v) >= 1e3):
+            return f"{v:,.0f}"
+        if v != 0 and abs(v) < 1:
+            return f"{v:.4g}"  # losses and probabilities keep 4 significant digits
+        return f"{v:,.{digits}f}"
+    if isinstance(v, (int, np.integer)):
+        return f"{v:,}" if abs(v) >= 10000 else str(v)
+    if isinstance(v, (tuple, list)):
+        return str(list(v))
+    return str(v)
+
+
+def _flat(df: pd.DataFrame) -> pd.DataFrame:
+    """Index into columns, MultiIndex column names joined with spaces."""
+    df = df.copy()
+    if isinstance(df.columns, pd.MultiIndex):
+        df.columns = [" ".join(str(c) for c in col if str(c)) for col in df.columns]
+    if df.index.name is not None or isinstance(df.index, pd.MultiIndex):
+        df = df.reset_index()
+    return df
+
+
+def _digits(col: str, digits: dict[str, int] | int) -> int:
+    """Decimals of column ``col``: ``digits`` itself, or its entry for ``col``,
+    or for a key ending in ``_`` that ``col`` starts with; default 2."""
+    if isinstance(digits, int):
+        return digits
+    if col in digits:
+        return digits[col]
+    return next((d for key, d in digits.items() if key.endswith("_") and col.startswith(key)), 2)
+
+
+def to_markdown(df: pd.DataFrame, digits: dict[str, int] | int = 2) -> str:
+    """A GitHub-flavoured Markdown table of ``df`` (index kept if named).
+    ``digits``: decimals for float columns, or a map from a substring of a
+    column name to its decimals (default 2). NaN is written ``-``."""
+    df = _flat(df)
+    if df.empty:
+        return "_(none)_\n"
+    esc = lambda s: str(s).replace("|", "\\|").replace("\n", " ")  # noqa: E731
+    head = "| " + " | ".join(esc(c) for c in df.columns) + " |"
+    rule = "|" + "|".join("---:" if pd.api.types.is_numeric_dtype(df[c]) else "---"
+                          for c in df.columns) + "|"
+    body = ["| " + " | ".join(esc(_cell(v, _digits(str(c), digits))) for c, v in zip(df.columns, row))
+            + " |" for row in df.itertuples(index=False)]
+    return "\n".join([head, rule, *body]) + "\n"
+
+
+_LATEX_SPECIAL = {"&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_", "{": r"\{",
+                  "}": r"\}", "~": r"\textasciitilde{}", "^": r"\^{}", "\\": r"\textbackslash{}"}
+
+
+def _tex(s: str) -> str:
+    return "".join(_LATEX_SPECIAL.get(ch, ch) for ch in str(s))
+
+
+def to_latex(df: pd.DataFrame, caption: str = "", label: str = "",
+             digits: dict[str, int] | int = 2) -> str:
+    """A ``table`` environment with a booktabs ``tabular`` of ``df`` (needs
+    ``\\usepackage{booktabs}``). Same ``digits`` as :func:`to_markdown`."""
+    df = _flat(df)
+    align = "".join("r" if pd.api.types.is_numeric_dtype(df[c]) else "l" for c in df.columns)
+    lines = [r"\begin{table}[ht]", r"\centering"]
+    if caption:
+        lines.append(rf"\caption{{{_tex(caption)}}}")
+    if label:
+        lines.append(rf"\label{{{label}}}")
+    lines += [rf"\begin{{tabular}}{{{align or 'l'}}}", r"\toprule",
+              " & ".join(_tex(c) for c in df.columns) + r" \\", r"\midrule"]
+    for row in df.itertuples(index=False):
+        lines.append(" & ".join(_tex(_cell(v, _digits(str(c), digits)))
+                                for c, v in zip(df.columns, row)) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(lines) + "\n"
+
+
+def to_html(df: pd.DataFrame, digits: dict[str, int] | int = 2) -> str:
+    """An HTML ``<table>`` of ``df``, cells formatted as in :func:`to_markdown`."""
+    df = _flat(df)
+    if df.empty:
+        return "<p><em>(none)</em></p>"
+    num = [pd.api.types.is_numeric_dtype(df[c]) for c in df.columns]
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in df.columns)
+    body = "".join(
+        "<tr>" + "".join(
+            f'<td class="{"num" if n else "txt"}">{html.escape(_cell(v, _digits(str(c), digits)))}</td>'
+            for c, v, n in zip(df.columns, row, num)) + "</tr>"
+        for row in df.itertuples(index=False))
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
