@@ -1,0 +1,25 @@
+# The sweep's defaults. `experiment/` is not listed here: `+experiment=NAME`
+# adds one (a `# @package _global_` delta). The schema, with a docstring per
+# field, is sweep/config.py; every key below can be overridden on the command
+# line (`seeds=5`, `ppo.updates=50`, `executor.workers=4`, ...).
+defaults:
+  - sweep_schema          # structured config (sweep/config.py): types + allowed keys
+  - task: cartpole
+  - ppo: ${task}          # the chosen task's PPO settings (SPEC §3)
+  - snn: default
+  - popsan: default
+  - grid: paper
+  - executor: local
+  - _self_
+
+name: ${task.name}
+results_dir: results/${name}
+seeds: 20                 # SPEC §1 / paper: 20 seeds per (task, net, topology)
+seeds_per_job: 0          # 0 = auto: 1 on cpu, all seeds on cuda
+device: cpu
+max_attempts: 3
+runner: runners:run_group
+dry_run: false
+report: true
+progress: true
+checkpoints: false

@@ -1,0 +1,47 @@
+"""``python -m sweep +experiment=NAME [key=value ...]``
+
+Overrides use Hydra's syntax: ``task=ant``, ``seeds=5``,
+``grid.topologies='[[64],[64,64]]'``, ``grid.nets='[ann,snn]'``,
+``snn.decay=0.3``, ``ppo.updates=50``, ``executor=ray``,
+``executor.workers=4``, ``device=cuda``, ``seeds_per_job=4``,
+``max_attempts=2``, ``results_dir=PATH``, ``dry_run=true``, ``report=false``.
+``--cfg`` prints the composed config and exits.
+
+Hydra's compose API is used rather than ``@hydra.main`` so that nothing is
+written (no outputs/ folder) before the config is valid. Exit codes: 0 all
+runs have results, 1 some failed, 2 bad config or sweep folder in use,
+130 interrupted.
+"""
+from __future__ import annotations
+
+import dataclasses
+import sys
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if any(a in ("-h", "--help") for a in argv):
+        print(__doc__)
+        return 0
+    show_cfg = "--cfg" in argv
+    argv = [a for a in argv if a != "--cfg"]
+
+    from sweep.config import ConfigError, load
+
+    try:
+        cfg = load(argv)
+        if show_cfg:
+            from omegaconf import OmegaConf
+
+            print(OmegaConf.to_yaml(dataclasses.asdict(cfg)))
+            return 0
+        from sweep.driver import run
+
+        return run(cfg, argv)
+    except ConfigError as e:
+        print(f"sweep: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,343 @@
+"""The sweep's configuration: the schema, composition from ``conf/`` and the
+checks that run before anything touches the disk.
+
+The schema is a tree of dataclasses registered with Hydra's ConfigStore as
+``sweep_schema`` (the first entry of conf/config.yaml's defaults), so Hydra
+rejects unknown keys and wrong types while composing. The per-network and PPO
+blocks *are* the runner's own dataclasses (``runners.spec``): a field added
+there is configurable here without a second copy.
+
+Every problem is reported as one :class:`ConfigError` line naming the key and
+what is allowed; ``python -m sweep`` turns it into exit code 2.
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import os
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+from runners.spec import RESETS, SURROGATES, PopSANConfig, PPOConfig, SNNConfig
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+"""The YAML tree (conf/config.yaml and its groups)."""
+
+GROUPS = ("task", "ppo", "snn", "popsan", "grid", "executor", "experiment")
+"""Config groups: a directory of conf/ each; `GROUP=OPTION` picks a file."""
+
+EXECUTORS = ("local", "ray", "slurm")
+SUBMITIT_CLUSTERS = ("slurm", "local", "debug")
+
+
+class ConfigError(ValueError):
+    """A bad configuration, as one line naming the key and what is allowed."""
+
+
+@dataclass
+class TaskConfig:
+    """The task trained by every run of the sweep (conf/task/NAME.yaml)."""
+
+    name: str = MISSING
+    """Task name: the file name under conf/task/ (cartpole, ant, ant_v4, tracking)."""
+    nets: list[str] = field(default_factory=list)
+    """Network types this task accepts; ``grid.nets`` must be a subset."""
+    options: dict[str, Any] = field(default_factory=dict)
+    """Task-specific options, passed to the runner as ``RunSpec.task_options``."""
+
+
+@dataclass
+class GridConfig:
+    """What is swept: network types x topologies (x seeds, top level)."""
+
+    nets: list[str] = field(default_factory=lambda: ["ann", "snn"])
+    """Network types, e.g. [ann, snn] (RL) or [sg, lsg] (tracking)."""
+    topologies: list[list[int]] = field(default_factory=lambda: [[64]])
+    """Hidden-layer widths per topology, e.g. [[64], [64, 64]]; each width >= 1."""
+
+
+@dataclass
+class ExecutorConfig:
+    """Where jobs run. One schema for all executors; each uses its own fields."""
+
+    name: str = "local"
+    """local (worker processes here) | ray | slurm (submitit)."""
+    workers: int = 0
+    """Jobs in flight at once. local: 0 = one per core on cpu, gpus x jobs_per_gpu
+    on cuda; ray: 0 = cluster CPUs / threads_per_worker; slurm: jobs queued at once."""
+    threads_per_worker: int = 0
+    """torch CPU threads per job; local: 0 = cores / workers (never oversubscribe);
+    ray: CPUs reserved per task; slurm: cpus_per_task (0 = 1)."""
+    jobs_per_gpu: int = 1
+    """With device=cuda: jobs sharing one GPU (ray: each reserves 1/jobs_per_gpu)."""
+    gpus: int = 0
+    """local, device=cuda: GPUs to use; 0 = all visible."""
+    address: str = ""
+    """ray: "" starts a local instance; otherwise ray.init(address=...)."""
+    cluster: str = "slurm"
+    """slurm: submitit cluster, slurm | local (subprocesses here) | debug (in-process)."""
+    partition: str = ""
+    """slurm: partition ("" = the cluster's default)."""
+    timeout_min: int = 240
+    """slurm: time limit per job in minutes."""
+    slurm: dict[str, Any] = field(default_factory=dict)
+    """slurm: extra submitit parameters, passed as slurm_KEY=VALUE."""
+    poll_seconds: float = 0.0
+    """How often the driver polls for finished jobs; 0 = executor default."""
+
+
+@dataclass
+class SweepConfig:
+    """One sweep: a grid of training runs, where they run and where results go."""
+
+    name: str = "sweep"
+    """Sweep name; the default folder is results/NAME."""
+    results_dir: str = "results/sweep"
+    """The sweep folder (ledger.sqlite, sweep.log, report/); relative to the cwd."""
+    task: TaskConfig = field(default_factory=TaskConfig)
+    grid: GridConfig = field(default_factory=GridConfig)
+    seeds: int = 20
+    """Seeds 0..seeds-1 per (net, topology); >= 1."""
+    seeds_per_job: int = 0
+    """K seeds trained stacked in one job; 0 = auto (1 on cpu, all seeds on cuda)."""
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    snn: SNNConfig = field(default_factory=SNNConfig)
+    popsan: PopSANConfig = field(default_factory=PopSANConfig)
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+    device: str = "cpu"
+    """cpu | cuda | cuda:N: where networks and torch environments live."""
+    max_attempts: int = 3
+    """Attempts per job in one invocation before its runs are marked failed; >= 1."""
+    runner: str = "runners:run_group"
+    """The job callable as "module:function": fn(spec: RunSpec, on_update=None) -> list[dict]."""
+    dry_run: bool = False
+    """Print the number of runs, the grouping and the first jobs; write nothing."""
+    report: bool = True
+    """Write the analysis report into the sweep folder at the end."""
+    progress: bool = True
+    """Show the progress bar (only on a terminal; a plain line per 10% otherwise)."""
+    checkpoints: bool = False
+    """Save each job's trained members under SWEEP/checkpoints/JOB_ID.pt."""
+
+
+def _register() -> None:
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(name="sweep_schema", node=SweepConfig)
+
+
+def compose(overrides: list[str]) -> DictConfig:
+    """Compose conf/config.yaml with command-line overrides; ConfigError on any problem."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    _precheck(overrides)
+    _register()
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = hydra_compose(config_name="config", overrides=list(overrides))
+    except Exception as e:  # Hydra/OmegaConf raise many types; all mean "bad config"
+        raise ConfigError(_one_line(e)) from e
+    cfg = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True))
+    return cfg
+
+
+def load(overrides: list[str]) -> SweepConfig:
+    """Compose and validate: the typed config, or ConfigError."""
+    cfg = compose(overrides)
+    try:
+        obj = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(SweepConfig), cfg))
+    except Exception as e:
+        raise ConfigError(_one_line(e)) from e
+    validate(obj)
+    return obj
+
+
+def options(group: str) -> list[str]:
+    """The options of a config group: its YAML files' names."""
+    return sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+
+
+def validate(c: SweepConfig) -> None:
+    """Value checks the schema's types cannot express. Raises ConfigError."""
+    tasks = options("task")
+    if c.task.name not in tasks:
+        _bad("task.name", repr(c.task.name), tasks)
+    if not c.grid.nets:
+        raise ConfigError(f"grid.nets: empty; allowed: a list of {', '.join(c.task.nets)}")
+    for net in c.grid.nets:
+        if net not in c.task.nets:
+            _bad("grid.nets", f"'{net}' (task {c.task.name})", c.task.nets)
+    if len(set(c.grid.nets)) != len(c.grid.nets):
+        raise ConfigError(f"grid.nets: duplicate entries in {c.grid.nets}")
+    if not c.grid.topologies:
+        raise ConfigError("grid.topologies: empty; allowed: a list of width lists, e.g. [[64],[64,64]]")
+    seen = set()
+    for topo in c.grid.topologies:
+        if not topo or any(int(w) < 1 for w in topo):
+            raise ConfigError(f"grid.topologies: {list(topo)} is empty or has a width < 1; "
+                              "allowed: non-empty lists of widths >= 1, e.g. [[64],[64,64]]")
+        if tuple(topo) in seen:
+            raise ConfigError(f"grid.topologies: {list(topo)} appears twice")
+        seen.add(tuple(topo))
+    _at_least("seeds", c.seeds, 1)
+    _at_least("seeds_per_job", c.seeds_per_job, 0)
+    _at_least("max_attempts", c.max_attempts, 1)
+    for key in ("envs", "rollouts", "updates", "learning_epochs", "mini_batches", "bptt"):
+        _at_least(f"ppo.{key}", getattr(c.ppo, key), 1)
+    _at_least("ppo.eval_envs", c.ppo.eval_envs, 0)
+    if c.snn.surrogate not in SURROGATES:
+        _bad("snn.surrogate", repr(c.snn.surrogate), SURROGATES)
+    if c.snn.reset not in RESETS:
+        _bad("snn.reset", repr(c.snn.reset), RESETS)
+    _at_least("snn.ticks", c.snn.ticks, 1)
+    if not c.snn.threshold > 0:
+        raise ConfigError(f"snn.threshold: {c.snn.threshold}; allowed: > 0")
+    if not c.snn.width > 0:
+        raise ConfigError(f"snn.width: {c.snn.width}; allowed: > 0")
+    if not re.fullmatch(r"cpu|cuda(:\d+)?", c.device):
+        _bad("device", repr(c.device), ("cpu", "cuda", "cuda:N"))
+    if c.device.startswith("cuda"):
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ConfigError(f"device: '{c.device}' but no CUDA device is visible here; allowed: cpu")
+    ex = c.executor
+    if ex.name not in EXECUTORS:
+        _bad("executor.name", repr(ex.name), EXECUTORS)
+    _at_least("executor.workers", ex.workers, 0)
+    _at_least("executor.threads_per_worker", ex.threads_per_worker, 0)
+    _at_least("executor.jobs_per_gpu", ex.jobs_per_gpu, 1)
+    _at_least("executor.gpus", ex.gpus, 0)
+    if ex.name == "slurm" and ex.cluster not in SUBMITIT_CLUSTERS:
+        _bad("executor.cluster", repr(ex.cluster), SUBMITIT_CLUSTERS)
+    if ex.name == "ray":
+        try:
+            importlib.import_module("ray")
+        except ImportError as e:
+            raise ConfigError(f"executor: ray is not installed ({e}); allowed here: local, slurm") from e
+    resolve_runner(c.runner)
+
+
+def resolve_runner(path: str):
+    """Import a "module:function" string; ConfigError naming `runner` if it fails."""
+    mod, sep, fn = path.partition(":")
+    if not sep or not mod or not fn:
+        raise ConfigError(f"runner: '{path}'; allowed: a 'module:function' string, e.g. runners:run_group")
+    try:
+        obj = getattr(importlib.import_module(mod), fn)
+    except Exception as e:  # ImportError, AttributeError, or the module failing to import
+        raise ConfigError(f"runner: cannot import '{path}' ({type(e).__name__}: {_one_line(e)})") from e
+    if not callable(obj):
+        raise ConfigError(f"runner: '{path}' is not callable")
+    return obj
+
+
+def cores() -> int:
+    """CPU cores this process may use (affinity-aware, as on a Slurm node)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+# ---------------------------------------------------------------- messages
+
+def _precheck(overrides: list[str]) -> None:
+    """Name unknown keys and group options ourselves: Hydra's own messages run to
+    many lines and do not list what is allowed."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    parsed = []
+    for text in overrides:  # one at a time, so the message can name the bad one
+        try:
+            parsed += parser.parse_overrides(overrides=[text])
+        except Exception as e:
+            raise ConfigError(f"cannot parse '{text}': {_one_line(e)} "
+                              "(quote lists in the shell: grid.topologies='[[64],[64,64]]')") from e
+    for o in parsed:
+        key = o.key_or_group
+        if key.startswith("hydra"):
+            continue
+        if key in GROUPS and "." not in key:
+            if o.is_delete():
+                continue
+            choices = options(key)
+            value = o.value()
+            for v in value if isinstance(value, list) else [value]:
+                if isinstance(v, str) and v not in choices:
+                    _bad(key, repr(v), choices)
+            continue
+        _check_key(key)
+
+
+def _check_key(dotted: str) -> None:
+    node: Any = SweepConfig
+    walked = []
+    for part in dotted.split("."):
+        if not (isinstance(node, type) and dataclasses.is_dataclass(node)):
+            return  # inside a free-form dict (task.options, executor.slurm): anything goes
+        fields = {f.name: f for f in dataclasses.fields(node)}
+        if part not in fields:
+            where = ".".join(walked)
+            allowed = sorted(fields) + ([] if walked else ["experiment (with +)"])
+            raise ConfigError(f"unknown key '{dotted}'" + (f" (in '{where}')" if where else "")
+                              + f"; allowed: {', '.join(allowed)}")
+        walked.append(part)
+        node = _field_type(node, fields[part])
+
+
+def _field_type(cls, f):
+    import typing
+
+    hints = typing.get_type_hints(cls)
+    t = hints.get(f.name)
+    return t if isinstance(t, type) and dataclasses.is_dataclass(t) else None
+
+
+def _bad(key: str, value: str, allowed) -> None:
+    raise ConfigError(f"{key}: unknown value {value}; allowed: {', '.join(map(str, allowed))}")
+
+
+def _at_least(key: str, value: int, low: int) -> None:
+    if value < low:
+        raise ConfigError(f"{key}: {value}; allowed: an integer >= {low}")
+
+
+def _one_line(e: BaseException) -> str:
+    """Hydra/OmegaConf errors are multi-line and wrapped; keep the innermost
+    message and the key it names."""
+    chain = []
+    while e is not None and len(chain) < 10:
+        chain.append(e)
+        e = e.__cause__ or e.__context__
+    texts = [str(x).strip() for x in chain]
+    for text in texts:
+        m = re.search(r"Could not find '([^/']+)/([^']+)'", text)
+        if m:
+            return (f"{m.group(1)}: unknown value '{m.group(2)}'; "
+                    f"allowed: {', '.join(options(m.group(1)))}")
+    texts = [t for t in texts if t and t != "None"] or [type(chain[0]).__name__]
+    for text in texts:  # OmegaConf's ValidationError carries the key as "full_key: ..."
+        lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+        full_key = next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("full_key:")), "")
+        if full_key:
+            return _hint(f"{full_key}: {lines[0]}")
+    first = texts[0].splitlines()[0].strip()
+    m = re.match(r"Error merging override (\S+?)=", first)
+    if m and len(texts) > 1:
+        return _hint(f"{m.group(1)}: {texts[-1].splitlines()[0].strip()}")
+    return _hint(first)
+
+
+def _hint(msg: str) -> str:
+    if "not in struct" in msg:
+        msg += " (a new key under a free-form dict needs a leading +, e.g. +task.options.x=1)"
+    return msg

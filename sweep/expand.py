@@ -1,0 +1,151 @@
+"""From a validated config to training runs and jobs.
+
+A *run* is one (task, net, topology, seed); its id never depends on how seeds
+are grouped. A *job* is K seeds of one (task, net, topology) trained stacked
+in one process; its id is built from its members, so the same command gives
+the same jobs, and a resumed sweep re-forms exactly the jobs that did not
+finish (jobs finish whole, and only the last chunk of a group is short).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from typing import Any
+
+from sweep.config import SweepConfig
+
+
+@dataclass(frozen=True)
+class Run:
+    """One training run: a cell of the grid."""
+
+    task: str
+    net: str
+    topology: tuple[int, ...]
+    seed: int
+
+    @property
+    def run_id(self) -> str:
+        return run_id(self.task, self.net, self.topology, self.seed)
+
+
+@dataclass
+class Job:
+    """K seeds of one (task, net, topology), dispatched as one unit."""
+
+    task: str
+    net: str
+    topology: tuple[int, ...]
+    seeds: list[int]
+    spec: dict[str, Any]
+    """The plain dict for ``runners.RunSpec.from_dict`` (device/threads set at dispatch)."""
+
+    @property
+    def job_id(self) -> str:
+        return job_id(self.task, self.net, self.topology, self.seeds)
+
+    @property
+    def runs(self) -> list[Run]:
+        return [Run(self.task, self.net, self.topology, s) for s in self.seeds]
+
+    @property
+    def cost(self) -> float:
+        """Rough relative work, for longest-first dispatch: members x weights."""
+        widths = [8, *self.topology, 8]
+        return len(self.seeds) * (sum(a * b for a, b in zip(widths, widths[1:])) + 1000)
+
+
+def topology_label(topology) -> str:
+    """[64, 64] -> '64x64'."""
+    return "x".join(str(int(w)) for w in topology)
+
+
+def run_id(task: str, net: str, topology, seed: int) -> str:
+    """e.g. 'cartpole.snn.64x64.s3'."""
+    return f"{task}.{net}.{topology_label(topology)}.s{int(seed)}"
+
+
+def job_id(task: str, net: str, topology, seeds: list[int]) -> str:
+    """e.g. 'cartpole.snn.64x64.s0-3' (contiguous seeds) or '...s0_2_5'."""
+    seeds = [int(s) for s in seeds]
+    if len(seeds) > 1 and seeds == list(range(seeds[0], seeds[-1] + 1)):
+        label = f"{seeds[0]}-{seeds[-1]}"
+    else:
+        label = "_".join(map(str, seeds))
+    return f"{task}.{net}.{topology_label(topology)}.s{label}"
+
+
+def seeds_per_job(cfg: SweepConfig) -> int:
+    """K: as configured, or auto. On a CPU large batches are compute-bound and
+    stacking gains little (SPEC §6) while one seed per job keeps the pool
+    balanced and a killed job cheap; on a GPU stacking is the main lever."""
+    if cfg.seeds_per_job > 0:
+        return min(cfg.seeds_per_job, cfg.seeds)
+    return cfg.seeds if cfg.device.startswith("cuda") else 1
+
+
+def grid_runs(cfg: SweepConfig) -> list[Run]:
+    """Every run of the grid, in grid order (net, topology, seed)."""
+    return [Run(cfg.task.name, net, tuple(int(w) for w in topo), seed)
+            for net in cfg.grid.nets for topo in cfg.grid.topologies for seed in range(cfg.seeds)]
+
+
+def expand(cfg: SweepConfig, finished: set[str] = frozenset()) -> list[Job]:
+    """The jobs still to run, longest first (which shortens the sweep's tail).
+
+    finished: run ids that already have a result; they are left out, and the
+    remaining seeds of each (net, topology) are chunked K at a time.
+    """
+    k = seeds_per_job(cfg)
+    jobs = []
+    for net in cfg.grid.nets:
+        for topo in cfg.grid.topologies:
+            topo = tuple(int(w) for w in topo)
+            todo = [s for s in range(cfg.seeds) if run_id(cfg.task.name, net, topo, s) not in finished]
+            for i in range(0, len(todo), k):
+                seeds = todo[i:i + k]
+                jobs.append(Job(cfg.task.name, net, topo, seeds, job_spec(cfg, net, topo, seeds)))
+    order = sorted(range(len(jobs)), key=lambda i: (-jobs[i].cost, i))
+    return [jobs[i] for i in order]
+
+
+def job_spec(cfg: SweepConfig, net: str, topology, seeds: list[int]) -> dict[str, Any]:
+    """The RunSpec dict of one job; device and threads are filled in at dispatch."""
+    return {
+        "task": cfg.task.name,
+        "net": net,
+        "topology": [int(w) for w in topology],
+        "seeds": [int(s) for s in seeds],
+        "device": cfg.device,
+        "threads": 0,
+        "ppo": dataclasses.asdict(cfg.ppo),
+        "snn": dataclasses.asdict(cfg.snn),
+        "popsan": dataclasses.asdict(cfg.popsan),
+        "task_options": dict(cfg.task.options),
+        "checkpoint": "",
+    }
+
+
+def settings(cfg: SweepConfig) -> dict[str, Any]:
+    """What makes two runs of the same grid cell comparable: everything in a
+    job's spec except its cell and where it runs. A sweep folder keeps one
+    value of this; a resumed sweep must match it."""
+    spec = job_spec(cfg, "", (), [])
+    for key in ("net", "topology", "seeds", "device", "threads", "checkpoint"):
+        spec.pop(key)
+    spec["runner"] = cfg.runner
+    return json.loads(json.dumps(spec))
+
+
+def settings_diff(old: dict, new: dict, prefix: str = "") -> str | None:
+    """The first differing key between two settings dicts, as 'key: old -> new'."""
+    for key in sorted(set(old) | set(new)):
+        a, b = old.get(key, "<absent>"), new.get(key, "<absent>")
+        if isinstance(a, dict) and isinstance(b, dict):
+            d = settings_diff(a, b, f"{prefix}{key}.")
+            if d:
+                return d
+        elif a != b:
+            return f"{prefix}{key}: {json.dumps(a)} -> {json.dumps(b)}"
+    return None

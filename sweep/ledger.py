@@ -1,0 +1,245 @@
+"""The sweep's ledger: one SQLite file, schema as docs/ledger.md.
+
+Only the driver writes it, and it commits after every state change of a job,
+so a killed driver loses only the jobs that were in flight. Additions to the
+documented schema (allowed by docs/ledger.md): ``attempts.worker`` and the
+``meta`` keys ``settings`` (what a resumed sweep must match, see
+:func:`sweep.expand.settings`) and ``invocations`` (how many times the sweep
+was started). The rollback journal (not WAL) is kept on purpose: WAL is unsafe
+on network filesystems, where cluster sweeps often live.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+import time
+from pathlib import Path
+from typing import Any, Iterable
+
+from sweep.expand import Job, Run
+
+FILENAME = "ledger.sqlite"
+
+RESULT_KEYS = ("seed", "status", "reason", "eval_return", "eval_loss", "train_seconds",
+               "eval_seconds", "n_params", "device", "metrics", "curve")
+"""Exactly the keys of one result record of ``runners.run_group`` (docs/ledger.md)."""
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (
+    key TEXT PRIMARY KEY,
+    value TEXT
+);
+CREATE TABLE IF NOT EXISTS jobs (
+    job_id TEXT PRIMARY KEY,
+    task TEXT, net TEXT, topology TEXT, seeds TEXT, spec TEXT,
+    status TEXT NOT NULL DEFAULT 'pending',
+    attempts INTEGER NOT NULL DEFAULT 0,
+    started_at REAL, finished_at REAL, wall_seconds REAL,
+    worker TEXT, error TEXT
+);
+CREATE TABLE IF NOT EXISTS attempts (
+    job_id TEXT, attempt INTEGER, started_at REAL, finished_at REAL,
+    outcome TEXT, error TEXT, worker TEXT,
+    PRIMARY KEY (job_id, attempt)
+);
+CREATE TABLE IF NOT EXISTS runs (
+    run_id TEXT PRIMARY KEY,
+    job_id TEXT, task TEXT, net TEXT, topology TEXT,
+    layers INTEGER, width INTEGER, seed INTEGER,
+    status TEXT NOT NULL DEFAULT 'pending', reason TEXT,
+    eval_return REAL, eval_loss REAL, train_seconds REAL, eval_seconds REAL,
+    n_params INTEGER, device TEXT, metrics TEXT, curve TEXT, finished_at REAL
+);
+CREATE INDEX IF NOT EXISTS runs_cell ON runs (task, net, topology);
+CREATE INDEX IF NOT EXISTS runs_job ON runs (job_id);
+"""
+
+FINISHED = ("ok", "diverged")
+"""Run statuses that are results: a resumed sweep skips these runs."""
+
+
+class Ledger:
+    """The driver's handle on ledger.sqlite."""
+
+    def __init__(self, path: Path, readonly: bool = False):
+        self.path = Path(path)
+        uri = f"file:{self.path}?mode=ro" if readonly else f"file:{self.path}"
+        # Users may read the file while the sweep runs: wait for their locks.
+        self.con = sqlite3.connect(uri, uri=True, timeout=60.0, isolation_level="DEFERRED")
+        if not readonly:
+            self.con.executescript(SCHEMA)
+            self.con.commit()
+
+    def close(self) -> None:
+        self.con.close()
+
+    # ------------------------------------------------------------ meta
+
+    def meta(self, key: str, default: Any = None) -> Any:
+        row = self.con.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return json.loads(row[0]) if row else default
+
+    def set_meta(self, values: dict[str, Any]) -> None:
+        self.con.executemany("INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)",
+                             [(k, json.dumps(v)) for k, v in values.items()])
+        self.con.commit()
+
+    # ------------------------------------------------------------ grid
+
+    def finished_run_ids(self) -> set[str]:
+        rows = self.con.execute(
+            f"SELECT run_id FROM runs WHERE status IN ({','.join('?' * len(FINISHED))})", FINISHED)
+        return {r[0] for r in rows}
+
+    def sync(self, runs: Iterable[Run], jobs: list[Job]) -> None:
+        """Record the grid: a pending row for every new run, and the jobs that will
+        run now (their unfinished runs point at them). Runs of an earlier, larger
+        grid stay as they are."""
+        self.con.executemany(
+            "INSERT OR IGNORE INTO runs (run_id, task, net, topology, layers, width, seed) "
+            "VALUES (?, ?, ?, ?, ?, ?, ?)",
+            [(r.run_id, r.task, r.net, json.dumps(list(r.topology)), len(r.topology),
+              r.topology[0], r.seed) for r in runs])
+        for job in jobs:
+            self.con.execute(
+                "INSERT INTO jobs (job_id, task, net, topology, seeds, spec, status) "
+                "VALUES (?, ?, ?, ?, ?, ?, 'pending') ON CONFLICT (job_id) DO UPDATE SET "
+                "spec = excluded.spec, status = 'pending'",
+                (job.job_id, job.task, job.net, json.dumps(list(job.topology)),
+                 json.dumps(job.seeds), json.dumps(job.spec)))
+            self.con.executemany(
+                "UPDATE runs SET job_id = ?, status = 'pending', reason = NULL WHERE run_id = ?",
+                [(job.job_id, r.run_id) for r in job.runs])
+        self.con.commit()
+
+    def close_interrupted(self, now: float) -> int:
+        """Attempts left open by a driver that died: their workers died with it
+        (they are killed when the driver's process ends). Returns how many."""
+        n = self.con.execute(
+            "UPDATE attempts SET finished_at = ?, outcome = 'worker_died', "
+            "error = 'the driver stopped before this attempt finished' "
+            "WHERE finished_at IS NULL", (now,)).rowcount
+        self.con.execute("UPDATE jobs SET status = 'pending' WHERE status = 'running'")
+        self.con.commit()
+        return n
+
+    # ------------------------------------------------------------ jobs
+
+    def start_attempt(self, job: Job, spec: dict, worker: str, now: float) -> int:
+        """Mark a job running; returns its attempt number (1-based, over all invocations)."""
+        (attempt,) = self.con.execute(
+            "UPDATE jobs SET status = 'running', attempts = attempts + 1, started_at = ?, "
+            "finished_at = NULL, spec = ?, worker = ? WHERE job_id = ? RETURNING attempts",
+            (now, json.dumps(spec), worker, job.job_id)).fetchone()
+        self.con.execute("INSERT OR REPLACE INTO attempts (job_id, attempt, started_at, worker) "
+                         "VALUES (?, ?, ?, ?)", (job.job_id, attempt, now, worker))
+        self.con.commit()
+        return attempt
+
+    def finish_job(self, job: Job, attempt: int, results: list[dict], worker: str,
+                   started: float, now: float) -> None:
+        """Store a successful attempt: one result per member seed."""
+        by_seed = {int(r["seed"]): r for r in results}
+        rows = []
+        for run in job.runs:
+            r = by_seed[run.seed]
+            rows.append((r["status"], _text(r.get("reason")), _real(r.get("eval_return")),
+                         _real(r.get("eval_loss")), _real(r.get("train_seconds")),
+                         _real(r.get("eval_seconds")), _int(r.get("n_params")),
+                         _text(r.get("device")), json.dumps(r.get("metrics") or {}, default=_jsonable),
+                         json.dumps(r.get("curve") or {}, default=_jsonable), now, job.job_id,
+                         run.run_id))
+        self.con.executemany(
+            "UPDATE runs SET status = ?, reason = ?, eval_return = ?, eval_loss = ?, "
+            "train_seconds = ?, eval_seconds = ?, n_params = ?, device = ?, metrics = ?, "
+            "curve = ?, finished_at = ?, job_id = ? WHERE run_id = ?", rows)
+        self.con.execute(
+            "UPDATE jobs SET status = 'done', finished_at = ?, wall_seconds = ?, worker = ?, "
+            "error = NULL WHERE job_id = ?", (now, now - started, worker, job.job_id))
+        self.con.execute("UPDATE attempts SET finished_at = ?, outcome = 'ok', worker = ? "
+                         "WHERE job_id = ? AND attempt = ?", (now, worker, job.job_id, attempt))
+        self._touch(now)
+        self.con.commit()
+
+    def fail_attempt(self, job: Job, attempt: int, outcome: str, error: str, worker: str,
+                     now: float, final: bool) -> None:
+        """Store a failed attempt (outcome 'error' or 'worker_died'). final: no
+        attempts left in this invocation, so the job's runs become 'failed'."""
+        self.con.execute("UPDATE attempts SET finished_at = ?, outcome = ?, error = ?, worker = ? "
+                         "WHERE job_id = ? AND attempt = ?",
+                         (now, outcome, error, worker, job.job_id, attempt))
+        self.con.execute("UPDATE jobs SET status = ?, finished_at = ?, error = ? WHERE job_id = ?",
+                         ("failed" if final else "pending", now, error, job.job_id))
+        if final:
+            self.con.executemany("UPDATE runs SET status = 'failed', reason = ?, finished_at = ? "
+                                 "WHERE run_id = ?",
+                                 [(last_line(error), now, r.run_id) for r in job.runs])
+        self._touch(now)
+        self.con.commit()
+
+    def _touch(self, now: float) -> None:
+        self.con.execute("INSERT OR REPLACE INTO meta (key, value) VALUES ('updated_at', ?)",
+                         (json.dumps(now),))
+
+    # ------------------------------------------------------------ queries
+
+    def counts(self, run_ids: Iterable[str]) -> dict[str, int]:
+        """Run statuses among the given runs: {'ok': n, 'diverged': n, 'failed': n, 'pending': n}."""
+        ids = list(run_ids)
+        out = {"ok": 0, "diverged": 0, "failed": 0, "pending": 0}
+        for i in range(0, len(ids), 500):
+            chunk = ids[i:i + 500]
+            for status, n in self.con.execute(
+                    f"SELECT status, COUNT(*) FROM runs WHERE run_id IN ({','.join('?' * len(chunk))}) "
+                    "GROUP BY status", chunk):
+                out[status] = out.get(status, 0) + n
+        return out
+
+
+def last_line(text: str | None) -> str:
+    """The last non-empty line of a traceback: the exception itself."""
+    lines = [ln.strip() for ln in (text or "").splitlines() if ln.strip()]
+    return lines[-1] if lines else ""
+
+
+def check_results(job: Job, results: Any) -> None:
+    """A runner's return value must be one record per member seed with exactly
+    the documented keys; anything else is the job's error (and is retried)."""
+    if not isinstance(results, list) or not all(isinstance(r, dict) for r in results):
+        raise ValueError(f"runner returned {type(results).__name__}, expected a list of dicts")
+    seeds = sorted(int(r.get("seed", -1)) for r in results)
+    if seeds != sorted(job.seeds):
+        raise ValueError(f"runner returned results for seeds {seeds}, expected {sorted(job.seeds)}")
+    for r in results:
+        if set(r) != set(RESULT_KEYS):
+            extra, missing = sorted(set(r) - set(RESULT_KEYS)), sorted(set(RESULT_KEYS) - set(r))
+            raise ValueError(f"result keys differ from docs/ledger.md: extra {extra}, missing {missing}")
+        if r["status"] not in FINISHED:
+            raise ValueError(f"result status {r['status']!r}; allowed: {', '.join(FINISHED)}")
+
+
+def _real(v) -> float | None:
+    if v is None:
+        return None
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _int(v) -> int | None:
+    return None if v is None else int(v)
+
+
+def _text(v) -> str | None:
+    return None if v is None else str(v)
+
+
+def _jsonable(v):
+    """Tensors and numpy scalars in metrics/curves: plain numbers."""
+    if hasattr(v, "tolist"):
+        return v.tolist()
+    return str(v)
+
+
+def now() -> float:
+    return time.time()

@@ -1,0 +1,69 @@
+"""Stand-in runners for the sweep's tests, selected with
+``runner=tests.sweep_runners:NAME``. They really run inside the sweep's worker
+processes, so a SIGKILL or a segfault here is a real worker death.
+
+Behaviour is set through ``+task.options.KEY=VALUE`` (RunSpec.task_options):
+sleep (seconds per job), fail_net / fail_width (which jobs misbehave), marker_dir
+(where once-only faults remember that they already fired).
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import time
+from pathlib import Path
+
+
+def fake(spec, on_update=None):
+    """Records of the documented shape, after ``sleep`` seconds; seed 1 of a
+    job with net == diverge_net is 'diverged' (a result, not a failure)."""
+    opts = spec.task_options
+    time.sleep(float(opts.get("sleep", 0.0)))
+    if on_update is not None:
+        on_update(1, {"episode_return": [1.0] * len(spec.seeds)})
+    return [_record(spec, seed, "diverged" if (seed == 1 and spec.net == opts.get("diverge_net"))
+                    else "ok") for seed in spec.seeds]
+
+
+def raising(spec, on_update=None):
+    """Raises for the jobs whose net/width match fail_net/fail_width; fake otherwise."""
+    if _selected(spec):
+        raise RuntimeError(f"deliberate failure in {spec.net} {spec.topology}")
+    return fake(spec, on_update)
+
+
+def kill_once(spec, on_update=None):
+    """The first attempt of a selected job SIGKILLs its own worker process
+    mid-job; the retry succeeds."""
+    _once(spec, lambda: os.kill(os.getpid(), signal.SIGKILL))
+    return fake(spec, on_update)
+
+
+def segfault_once(spec, on_update=None):
+    """As kill_once, with a real segmentation fault."""
+    _once(spec, lambda: ctypes.string_at(0))
+    return fake(spec, on_update)
+
+
+def _once(spec, fault) -> None:
+    if not _selected(spec):
+        return
+    marker = Path(spec.task_options["marker_dir"]) / f"{spec.net}-{'x'.join(map(str, spec.topology))}-{spec.seeds[0]}"
+    if not marker.exists():
+        marker.touch()
+        time.sleep(float(spec.task_options.get("sleep", 0.0)))  # "mid-job"
+        fault()
+
+
+def _selected(spec) -> bool:
+    opts = spec.task_options
+    return spec.net == opts.get("fail_net", spec.net) and spec.topology[0] == int(
+        opts.get("fail_width", spec.topology[0]))
+
+
+def _record(spec, seed: int, status: str) -> dict:
+    return {"seed": seed, "status": status, "reason": "non-finite loss" if status == "diverged" else None,
+            "eval_return": 100.0 + seed, "eval_loss": None, "train_seconds": 0.01,
+            "eval_seconds": 0.001, "n_params": 10 * sum(spec.topology), "device": spec.device,
+            "metrics": {"threads": spec.threads}, "curve": {"update": [1], "episode_return": [1.0]}}
