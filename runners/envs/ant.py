@@ -108,8 +108,12 @@ def euler_roll_yaw(q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
 
 
 def potential(qpos: torch.Tensor, target: torch.Tensor, dt: float) -> torch.Tensor:
-    """-|xy distance to target| / dt: [...] from qpos [..., nq], target [3]."""
-    return -torch.linalg.vector_norm(target[:2] - qpos[..., :2], dim=-1) / dt
+    """-|xy distance to target| / dt: [...] float64, from qpos [..., nq], target [3].
+
+    Always float64: the potential is about -6e4, where float32's spacing
+    (~4e-3) would quantise the progress reward (Isaac's float32 does)."""
+    d = target[:2].to(torch.float64) - qpos[..., :2].to(torch.float64)
+    return -torch.linalg.vector_norm(d, dim=-1) / dt
 
 
 def ant_observation(qpos: torch.Tensor, qvel: torch.Tensor, sensors: torch.Tensor,
@@ -158,7 +162,7 @@ def ant_reward(obs: torch.Tensor, actions: torch.Tensor, potentials: torch.Tenso
     actions_cost = torch.sum(actions ** 2, dim=-1)
     electricity_cost = torch.sum(torch.abs(actions * obs[..., 20:28]), dim=-1)
     dof_at_limit = torch.sum(obs[..., 12:20] > 0.99, dim=-1)
-    progress = potentials - prev_potentials
+    progress = (potentials - prev_potentials).to(obs.dtype)
     total = (progress + p.alive_reward + up + heading - p.actions_cost * actions_cost
              - p.energy_cost * electricity_cost - p.joints_at_limit_cost * dof_at_limit)
     fallen = obs[..., 0] < p.termination_height
@@ -194,8 +198,8 @@ class Ant(MujocoEnv):
         self.qpos0 = torch.as_tensor(model.qpos0, dtype=fdt, device=dev)
         self.qpos0[2] = p.start_height
         shape = (self.members, envs)
-        self.potentials = torch.zeros(shape, dtype=fdt, device=dev)
-        self.prev_potentials = torch.zeros(shape, dtype=fdt, device=dev)
+        self.potentials = torch.zeros(shape, dtype=torch.float64, device=dev)
+        self.prev_potentials = torch.zeros(shape, dtype=torch.float64, device=dev)
 
     def _initial_state(self):
         from .base import uniform

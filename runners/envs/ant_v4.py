@@ -92,13 +92,16 @@ class AntV4(MujocoEnv):
         self.x_prev = torch.zeros(self.members, envs, dtype=fdt, device=dev)
 
     def _initial_state(self):
-        dev, fdt = self.sim.device, self.sim.dtype
-        qpos = torch.empty(self.members, self.envs, self.model.nq, dtype=fdt, device=dev)
-        qvel = torch.empty(self.members, self.envs, self.model.nv, dtype=fdt, device=dev)
+        # Drawn in float64 whatever the backend's dtype, so both backends (and
+        # every member count) see the same numbers from the same seed.
+        dev, f64 = self.sim.device, torch.float64
+        qpos = torch.empty(self.members, self.envs, self.model.nq, dtype=f64, device=dev)
+        qvel = torch.empty(self.members, self.envs, self.model.nv, dtype=f64, device=dev)
         for k, g in enumerate(self.gens):
             qpos[k].uniform_(-RESET_NOISE, RESET_NOISE, generator=g)
             qvel[k].normal_(0.0, 1.0, generator=g)
-        return self.qpos0 + qpos, RESET_NOISE * qvel
+        fdt = self.sim.dtype
+        return (self.qpos0.to(f64) + qpos).to(fdt), (RESET_NOISE * qvel).to(fdt)
 
     def _torso_x(self) -> torch.Tensor:
         return self._mn(self.sim.xpos)[:, :, self.torso, 0]
