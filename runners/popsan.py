@@ -69,7 +69,7 @@ class _StraightThroughSpike(torch.autograd.Function):
 
 
 def regular_spikes(act: torch.Tensor, ticks: int) -> torch.Tensor:
-    """Deterministic spike trains of activations: act [...] -> spikes [ticks, ...].
+    """Deterministic spike trains of activations: act [K, B, n] -> spikes [K, T, B, n].
 
     u += act; s = [u > 0.999]; u -= 0.999 s, from u = 0, with the straight-through
     gradient (module docstring).
@@ -81,7 +81,7 @@ def regular_spikes(act: torch.Tensor, ticks: int) -> torch.Tensor:
         s = _StraightThroughSpike.apply(u, ENCODER_THRESHOLD)
         u = u - ENCODER_THRESHOLD * s   # the residue carries over to the next tick
         spikes.append(s)
-    return torch.stack(spikes)
+    return torch.stack(spikes, dim=1)
 
 
 class PopulationEncoder(nn.Module):
@@ -105,7 +105,7 @@ class PopulationEncoder(nn.Module):
         return act.flatten(-2)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        """obs: [K, B, obs_dim] -> spike trains [T, K, B, obs_dim * pop_size]."""
+        """obs: [K, B, obs_dim] -> spike trains [K, T, B, obs_dim * pop_size]."""
         return regular_spikes(self.activations(obs), self.ticks)
 
 
@@ -165,20 +165,24 @@ class PopSAN(ActorCritic):
         return c, v, spike(v - cfg.threshold, "rectangular", SURROGATE_WIDTH)
 
     def actor_rates(self, obs: torch.Tensor) -> torch.Tensor:
-        """obs: [K, B, obs_dim] -> output-population firing rates [K, B, A * out_pop]."""
-        in_spikes = self.encoder(obs)                                        # [T, K, B, obs*pop]
-        layers = [*self.trunk, self.actor]
-        k, b = obs.shape[:2]
-        zeros = [obs.new_zeros(k, b, layer.weight.shape[-1]) for layer in layers]
-        states = [(z, z, z) for z in zeros]   # (current, voltage, spike), zeroed at every forward
-        total = zeros[-1]
-        for t in range(self.cfg.ticks):
-            x = in_spikes[t]
-            for i, layer in enumerate(layers):
-                states[i] = self._lif(layer(x), *states[i])
-                x = states[i][2]
-            total = total + x
-        return total / self.cfg.ticks
+        """obs: [K, B, obs_dim] -> output-population firing rates [K, B, A * out_pop].
+
+        Layer by layer rather than tick by tick: with no feedback between layers,
+        layer l's input over all T ticks is known once layer l-1 has run, so each
+        layer's synaptic input is one matmul over the T*B samples (the same
+        numbers as the tick-major loop of Tang et al., fewer and larger ops).
+        """
+        x = self.encoder(obs)                                                # [K, T, B, obs*pop]
+        k, ticks, b = x.shape[:3]
+        for layer in [*self.trunk, self.actor]:
+            syn = layer(x.flatten(1, 2)).unflatten(1, (ticks, b))            # [K, T, B, n]
+            c = v = s = torch.zeros_like(syn[:, 0])   # zeroed at every forward
+            spikes = []
+            for syn_t in syn.unbind(1):   # unbind: one gradient buffer, not one per tick
+                c, v, s = self._lif(syn_t, c, v, s)
+                spikes.append(s)
+            x = torch.stack(spikes, dim=1)
+        return x.mean(1)
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         """obs: [K, B, obs_dim] -> critic value [K, B]."""

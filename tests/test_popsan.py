@@ -47,19 +47,19 @@ def test_encoder_initial_fields_and_activations():
 
 def test_encoder_spike_train_of_an_observation():
     enc = PopulationEncoder(1, 1, PopSANConfig())
-    spikes = enc(torch.zeros(1, 1, 1))                                    # [T, 1, 1, 10]
-    assert spikes.shape == (5, 1, 1, 10)
+    spikes = enc(torch.zeros(1, 1, 1))[0, :, 0]                           # [T, 10]
+    assert spikes.shape == (5, 10)
     # Field 4 (mean -1/3, activation 0.6905): u = .690, 1.381 -> s (.382), 1.072 -> s (.073), .764, 1.454 -> s.
-    assert spikes[:, 0, 0, 4].tolist() == [0, 1, 1, 0, 1]
+    assert spikes[:, 4].tolist() == [0, 1, 1, 0, 1]
     # Field 0 (mean -3, activation e^-30) never fires.
-    assert spikes[:, 0, 0, 0].tolist() == [0, 0, 0, 0, 0]
+    assert spikes[:, 0].tolist() == [0, 0, 0, 0, 0]
 
 
 def test_accumulator_carries_the_residue_over():
     cfg = PopSANConfig(pop_size=1, mean_range=0.0, std=1.0)
     acts = [1.0, 0.6, 0.5, 0.4, 0.2, 0.19]
     enc = PopulationEncoder(1, len(acts), cfg)
-    spikes = enc(_obs_for(acts))[:, 0, 0]                                 # [T, 6]
+    spikes = enc(_obs_for(acts))[0, :, 0]                                 # [T, 6]
     assert torch.allclose(enc.activations(_obs_for(acts))[0, 0], torch.tensor(acts), atol=1e-6)
     # Each spike subtracts 0.999 and keeps the rest: 0.4 -> .4 .8 1.2(s, .201) .601 1.001(s);
     # without the carried .201 the last tick would be .8 and silent.
@@ -76,7 +76,7 @@ def test_accumulator_carries_the_residue_over():
 def test_encoder_gradient_is_straight_through_with_the_subtraction_on_the_graph():
     # u_t = u_{t-1} - 0.999 s_{t-1} + a with ds/du = 1, so du_t/da = 1 + 0.001 du_{t-1}/da and
     # d(sum_t s_t)/da = 1 + 1.001 + 1.001001 + 1.001001001 + 1.001001001001.
-    act = torch.tensor([0.7], requires_grad=True)
+    act = torch.tensor([[[0.7]]], requires_grad=True)                   # [K, B, n]
     regular_spikes(act, 5).sum().backward()
     expected = sum(sum(0.001 ** i for i in range(t + 1)) for t in range(5))
     assert act.grad.item() == pytest.approx(expected, abs=1e-5)
