@@ -87,14 +87,14 @@ def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
         if x == "arch":
             ax.set_xticks(range(len(order)), order, rotation=90, fontsize=7)
             ax.set_xlim(-0.7, len(order) - 0.3)
-            ax.set_xlabel("architecture [neurons per layer] * layers")
         else:
             ax.set_xscale("log")
-            ax.set_xlabel("parameters (weights and biases)")
         ax.set_title(net_title(net))
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="best")
     axes[0].set_ylabel(score_label(task))
+    fig.supxlabel("architecture [neurons per layer] * layers" if x == "arch"
+                  else "parameters (weights and biases)")
     fig.suptitle(f"{task_title(task)}: {title}")
     return fig
 
@@ -181,6 +181,9 @@ def popsan_boxplots(runs: pd.DataFrame, task: str = "ant_v4",
         for patch, colour in zip(box["boxes"], ("tab:green", "tab:red")):
             patch.set_facecolor(colour)
             patch.set_alpha(0.6)
+        for line in box["medians"]:
+            line.set_gid("median")
+            line.set_color("black")
         ax.set_title(f"{_layer_label(row.layers)}: median ratio {row.ratio:.2f}x")
         ax.grid(alpha=0.3, axis="y")
     axes[0].set_ylabel(score_label(task))

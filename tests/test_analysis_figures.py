@@ -1,0 +1,150 @@
+"""Every figure function on a synthetic ledger with known quartiles: the
+plotted medians and Q1-Q3 bars are read back from the artists and compared."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from matplotlib.collections import PolyCollection
+from matplotlib.colors import to_rgba
+from matplotlib.container import ErrorbarContainer
+from matplotlib.figure import Figure
+
+from analysis import figures
+from analysis.load import arch_label, load
+from analysis.stats import quartiles
+
+try:
+    from .test_analysis_ledger import OFFSETS, TOPOLOGIES, base_score, n_params, synthetic_grid, write_ledger
+except ImportError:
+    from test_analysis_ledger import OFFSETS, TOPOLOGIES, base_score, n_params, synthetic_grid, write_ledger
+
+TOPO_BY_ARCH = {arch_label(t): t for t in TOPOLOGIES + ([512], [512, 512])}
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    rows = (synthetic_grid("cartpole", updates=5)
+            + synthetic_grid("tracking", nets=("sg", "lsg"), updates=3)
+            + synthetic_grid("ant_v4", nets=("snn", "popsan"), topologies=([512], [512, 512])))
+    path = write_ledger(tmp_path_factory.mktemp("ledger"), rows)
+    return load(path)
+
+
+def _panels(fig: Figure):
+    """Per panel title: list of (layers label, colour, xs, medians, q1s, q3s)."""
+    out = {}
+    for ax in fig.axes:
+        rows = []
+        for c in ax.containers:
+            assert isinstance(c, ErrorbarContainer)
+            data_line, _caps, (bars,) = c.lines
+            segs = bars.get_segments()
+            rows.append(dict(label=c.get_label(), colour=data_line.get_color(),
+                             x=np.asarray(data_line.get_xdata(), float),
+                             median=np.asarray(data_line.get_ydata(), float),
+                             q1=np.array([s[:, 1].min() for s in segs]),
+                             q3=np.array([s[:, 1].max() for s in segs])))
+        out[ax.get_title()] = (ax, rows)
+    return out
+
+
+def _expected(task, net, arch):
+    v = base_score(net, TOPO_BY_ARCH[arch]) + OFFSETS
+    return quartiles(1.0 / v if task == "tracking" else v)
+
+
+def test_score_vs_architecture(sweep):
+    fig = figures.score_vs_architecture(sweep.runs, "cartpole")
+    assert isinstance(fig, Figure)
+    panels = _panels(fig)
+    assert list(panels) == ["ANN", "SNN"]  # ANN left, SNN right
+    for net, (ax, rows) in zip(("ann", "snn"), panels.values()):
+        ticks = [t.get_text() for t in ax.get_xticklabels()]
+        assert ticks == ["[8] * 1", "[8] * 2", "[8] * 4", "[64] * 1", "[64] * 2", "[64] * 4"]
+        assert sorted(r["label"] for r in rows) == ["1 layer", "2 layers", "4 layers"]
+        seen = 0
+        for r in rows:
+            for x, med, q1, q3 in zip(r["x"], r["median"], r["q1"], r["q3"]):
+                e_q1, e_med, e_q3 = _expected("cartpole", net, ticks[int(x)])
+                assert (med, q1, q3) == (e_med, e_q1, e_q3)
+                seen += 1
+        assert seen == 6
+
+
+def test_score_vs_params_colours_and_log_x(sweep):
+    fig = figures.score_vs_params(sweep.runs, "cartpole")
+    colours = {"1 layer": "tab:green", "2 layers": "tab:blue", "4 layers": "tab:purple"}
+    for net, (ax, rows) in zip(("ann", "snn"), _panels(fig).values()):
+        assert ax.get_xscale() == "log"
+        for r in rows:
+            assert to_rgba(r["colour"]) == to_rgba(colours[r["label"]])
+            layers = int(r["label"].split()[0])
+            for x, med, q1, q3 in zip(r["x"], r["median"], r["q1"], r["q3"]):
+                topo = next(t for t in TOPOLOGIES if len(t) == layers and n_params(t) == x)
+                e_q1, e_med, e_q3 = _expected("cartpole", net, arch_label(topo))
+                assert (med, q1, q3) == (e_med, e_q1, e_q3)
+
+
+def test_tracking_loss_vs_params(sweep):
+    fig = figures.tracking_loss_vs_params(sweep.runs)
+    panels = _panels(fig)
+    assert list(panels) == ["SG", "LSG"]
+    assert "loss" in fig.axes[0].get_ylabel()
+    for net, (ax, rows) in zip(("sg", "lsg"), panels.values()):
+        assert ax.get_xscale() == "log"
+        n = 0
+        for r in rows:
+            layers = int(r["label"].split()[0])
+            for x, med, q1, q3 in zip(r["x"], r["median"], r["q1"], r["q3"]):
+                topo = next(t for t in TOPOLOGIES if len(t) == layers and n_params(t) == x)
+                np.testing.assert_allclose((q1, med, q3), _expected("tracking", net, arch_label(topo)))
+                n += 1
+        assert n == 6
+
+
+def test_popsan_boxplots(sweep):
+    fig = figures.popsan_boxplots(sweep.runs, "ant_v4")
+    assert len(fig.axes) == 2
+    for ax, layers, topo in zip(fig.axes, (1, 2), ([512], [512, 512])):
+        ours = base_score("snn", topo) + OFFSETS
+        theirs = base_score("popsan", topo) + OFFSETS
+        ratio = np.median(ours) / np.median(theirs)
+        assert ax.get_title() == f"{layers} layer{'s' if layers > 1 else ''}: median ratio {ratio:.2f}x"
+        medians = [line.get_ydata()[0] for line in ax.lines if line.get_gid() == "median"]
+        assert medians == [np.median(ours), np.median(theirs)]
+        boxes = [p.get_path().vertices[:, 1] for p in ax.patches]
+        assert [(b.min(), b.max()) for b in boxes] == [quartiles(ours)[::2], quartiles(theirs)[::2]]
+        colours = [p.get_facecolor()[:3] for p in ax.patches]
+        assert colours == [to_rgba("tab:green")[:3], to_rgba("tab:red")[:3]]
+    comp = figures.popsan_comparison(sweep.runs, "ant_v4")
+    assert list(comp["ours_arch"]) == ["[512] * 1", "[512] * 2"]
+
+
+def test_learning_curves(sweep):
+    fig = figures.learning_curves(sweep.curves, sweep.runs, "cartpole", top=2)
+    assert [ax.get_title() for ax in fig.axes] == ["ANN: best 2 by median", "SNN: best 2 by median"]
+    updates = 5
+    for ax, net, best in zip(fig.axes, ("ann", "snn"), (["[64] * 4", "[64] * 2"],
+                                                       ["[64] * 1", "[64] * 2"])):
+        lines = ax.get_lines()
+        assert [line.get_label() for line in lines] == best
+        bands = [c for c in ax.collections if isinstance(c, PolyCollection)]
+        assert len(bands) == 2
+        for line, band in zip(lines, bands):
+            final = base_score(net, TOPO_BY_ARCH[line.get_label()]) + OFFSETS
+            per_step = np.array([quartiles(final * (s + 1) / updates) for s in range(updates)])
+            np.testing.assert_allclose(line.get_xdata(), np.arange(updates))
+            np.testing.assert_allclose(line.get_ydata(), per_step[:, 1])
+            ys = band.get_paths()[0].vertices[:, 1]
+            np.testing.assert_allclose([ys.min(), ys.max()], [per_step[:, 0].min(), per_step[:, 2].max()])
+    tracking = figures.learning_curves(sweep.curves, sweep.runs, "tracking")
+    assert tracking.axes[0].get_ylabel() == "val loss"
+
+
+def test_figures_without_data_do_not_fail(sweep):
+    empty = sweep.runs.iloc[:0]
+    for fig in (figures.score_vs_architecture(empty, "cartpole"),
+                figures.score_vs_params(sweep.runs, "ant"),
+                figures.popsan_boxplots(sweep.runs, "cartpole"),
+                figures.learning_curves(sweep.curves.iloc[:0], sweep.runs, "cartpole")):
+        assert isinstance(fig, Figure) and fig.axes[0].texts

@@ -1,0 +1,146 @@
+"""Statistics of analysis.stats on tiny arrays with exact expected values."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats as sps
+
+from analysis import stats
+
+try:
+    from .test_analysis_ledger import OFFSETS, base_score, synthetic_grid, write_ledger
+except ImportError:
+    from test_analysis_ledger import OFFSETS, base_score, synthetic_grid, write_ledger
+
+
+def test_quartiles_exact():
+    assert stats.quartiles([1, 2, 3, 4]) == (1.75, 2.5, 3.25)
+    assert stats.quartiles([5.0]) == (5.0, 5.0, 5.0)
+    assert stats.quartiles(100 + OFFSETS) == (101.0, 102.0, 103.0)
+    assert all(np.isnan(stats.quartiles([])))
+
+
+def test_iqm_exact_and_scipy():
+    assert stats.iqm([1, 2, 3, 4, 5, 6, 7, 8]) == 4.5
+    assert stats.iqm([8, 1, 7, 2]) == 4.5  # cut 1 each end: mean(2, 7)
+    assert stats.iqm([3.0]) == 3.0
+    # 4x2 in rliable's style, reduced over the last axis: [2, 4] -> [2]
+    x = np.array([[1.0, 2.0, 3.0, 10.0], [0.0, 0.0, 4.0, 4.0]])
+    np.testing.assert_array_equal(stats.iqm(x), [2.5, 2.0])
+    rng = np.random.default_rng(1)
+    for n in (5, 7, 20):
+        y = rng.normal(size=(3, n))
+        np.testing.assert_allclose(stats.iqm(y), sps.trim_mean(y, 0.25, axis=-1))
+
+
+def test_probability_of_improvement_exact():
+    assert stats.probability_of_improvement([1, 2], [0, 2]) == 0.625
+    assert stats.probability_of_improvement([1, 2], [1, 2]) == 0.5
+    assert stats.probability_of_improvement([3, 4], [1, 2]) == 1.0
+    x, y = [0.1, 0.5, 0.5, 0.9], [0.5, 0.2]
+    assert stats.probability_of_improvement(x, y) + stats.probability_of_improvement(y, x) == 1.0
+    u = sps.mannwhitneyu(x, y).statistic
+    assert stats.probability_of_improvement(x, y) == u / (len(x) * len(y))
+    # batched over a leading (replicate) axis
+    np.testing.assert_array_equal(
+        stats.probability_of_improvement([[1, 2], [0, 0]], [[0, 2], [1, 1]]), [0.625, 0.0])
+    assert stats.mean_probability_of_improvement([[1, 2], [3]], [[0, 2], [4]]) == 0.3125
+
+
+def test_bootstrap_reproducible_by_seed():
+    x = np.arange(10.0)
+    a = stats.stratified_bootstrap([x], stats.iqm, reps=50, seed=3)
+    b = stats.stratified_bootstrap([x], stats.iqm, reps=50, seed=3)
+    c = stats.stratified_bootstrap([x], stats.iqm, reps=50, seed=4)
+    assert a.shape == (50,)
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    assert stats.bootstrap_ci([x], stats.iqm, reps=200, seed=0) == \
+        stats.bootstrap_ci([x], stats.iqm, reps=200, seed=0)
+
+
+def test_bootstrap_is_stratified():
+    # Resampling within strata: each stratum's replicate keeps its own values.
+    lo, hi = np.zeros(4), np.ones(3)
+    reps = stats.stratified_bootstrap([lo, hi], lambda a, b: b.mean(axis=-1) - a.mean(axis=-1),
+                                      reps=100, seed=0)
+    np.testing.assert_array_equal(reps, np.ones(100))
+
+
+def test_bootstrap_ci_constant_and_bounds():
+    est, low, high = stats.bootstrap_ci([np.full(6, 2.0)], stats.iqm, reps=100)
+    assert (est, low, high) == (2.0, 2.0, 2.0)
+    est, low, high = stats.bootstrap_ci([np.arange(20.0)], stats.iqm, reps=500, seed=1)
+    assert low <= est <= high and low < high
+    assert np.isnan(stats.bootstrap_ci([np.arange(3.0)], stats.iqm, reps=0)[1])
+
+
+def test_depth_effect_exact():
+    assert stats.depth_effect([([1, 2, 3], [5, 6]), ([0, 0], [0, 1])]) == (3.5 + 0.5) / 2
+
+
+def test_depth_permutation_test_exact_p():
+    # One stratum, 2 shallow + 2 deep: of the C(4,2) = 6 labelings only the
+    # observed one puts both 1s deep, so the exact one-sided p is 1/6.
+    effect, p = stats.depth_permutation_test([([0, 0], [1, 1])], "deeper",
+                                             permutations=20000, seed=0)
+    assert effect == 1.0
+    assert p == pytest.approx(1 / 6, abs=0.01)
+    _, p_rev = stats.depth_permutation_test([([0, 0], [1, 1])], "shallower",
+                                            permutations=2000, seed=0)
+    assert p_rev == 1.0
+    # Strong, consistent effect in several strata: p at its Monte Carlo floor.
+    strata = [(w + OFFSETS, w + 50 + OFFSETS) for w in (0, 100, 200)]
+    assert stats.depth_permutation_test(strata, "deeper", 999, seed=0) == (50.0, 1 / 1000)
+    assert stats.depth_permutation_test(strata, "deeper", 999, seed=5) == \
+        stats.depth_permutation_test(strata, "deeper", 999, seed=5)
+    with pytest.raises(ValueError):
+        stats.depth_permutation_test(strata, "sideways")
+
+
+def test_parameter_bins():
+    np.testing.assert_array_equal(stats.parameter_bins([100, 316, 317, 1000, 999]),
+                                  [4, 4, 5, 6, 5])
+
+
+def test_tables_on_synthetic_ledger(tmp_path):
+    from analysis.load import load
+
+    write_ledger(tmp_path, synthetic_grid())
+    runs = load(tmp_path).runs
+    summ = stats.summary(runs, reps=100, seed=0)
+    assert len(summ) == 12
+    for row in summ.itertuples():
+        base = base_score(row.net, [row.width] * row.layers)
+        assert (row.q1, row.median, row.q3, row.iqm) == (base + 1, base + 2, base + 3, base + 2)
+        assert row.iqm_low <= row.iqm <= row.iqm_high
+    pd_summ = stats.summary(runs, reps=100, seed=0)
+    assert summ.equals(pd_summ)
+
+    same = stats.improvement_same_topology(runs, "cartpole", reps=100)
+    by_arch = same.set_index("arch")["poi"]
+    # synthetic: SNN better at 1 layer, ANN at 4, tie at 2 (same scores)
+    assert by_arch["[8] * 1"] == 1.0 and by_arch["[8] * 4"] == 0.0 and by_arch["[8] * 2"] == 0.5
+    assert by_arch["all (mean)"] == 0.5
+
+    matched = stats.improvement_matched_params(runs, "cartpole", reps=100)
+    assert matched["bin"].iloc[-1] == "all (mean)"
+    assert ((matched["poi"] >= 0) & (matched["poi"] <= 1)).all()
+
+    depth = stats.depth_claim_test(runs, permutations=999, seed=0).set_index("net")
+    assert depth.loc["ann", "alternative"] == "deeper" and depth.loc["ann", "effect"] == 30.0
+    assert depth.loc["snn", "alternative"] == "shallower" and depth.loc["snn", "effect"] == -30.0
+    assert depth.loc["claim", "p"] == max(depth.loc["ann", "p"], depth.loc["snn", "p"]) < 0.01
+
+
+def test_loss_task_is_oriented(tmp_path):
+    from analysis.load import load
+
+    write_ledger(tmp_path, synthetic_grid("tracking", nets=("sg", "lsg")))
+    runs = load(tmp_path).runs
+    # sg/lsg use the same "spiking" synthetic bases, so 1 layer has the lowest loss
+    depth = stats.depth_claim_test(runs, permutations=999).set_index("net")
+    assert (depth["alternative"] == "shallower").all() and (depth["effect"] < 0).all()
+    assert (depth["p"] < 0.01).all()
+    poi = stats.improvement_same_topology(runs, "tracking", "lsg", "sg", reps=50)
+    assert (poi["poi"] == 0.5).all()
