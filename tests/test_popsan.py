@@ -2,6 +2,11 @@
 from __future__ import annotations
 
 import math
+import os
+import sqlite3
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -195,3 +200,45 @@ def test_tiny_ppo_run_on_cartpole():
         assert r["metrics"]["updates_done"] == 2
         assert r["n_params"] == _model([0], obs_dim=4, act_dim=1, topology=(16,),
                                        cfg=PopSANConfig(critic=[32, 32])).n_params()
+
+
+# -- the Fig. 8 experiment --------------------------------------------------
+
+def test_antv4_popsan_experiments_compose():
+    from sweep.config import load
+    from sweep.expand import grid_runs
+
+    full = load(["+experiment=antv4_popsan"])
+    assert full.task.name == "ant_v4" and full.grid.nets == ["snn", "popsan"] and full.seeds == 20
+    assert sorted(len(t) for t in full.grid.topologies) == [1, 1, 2, 2]
+    assert full.ppo.envs == 4096 and full.ppo.updates == 500 and full.ppo.mini_batches == 2
+    assert full.ppo.value_loss_scale == 1.0 and full.ppo.grad_norm_clip == 0.0
+    assert len(grid_runs(full)) == 2 * 4 * 20
+    quick = load(["+experiment=antv4_popsan_quick"])
+    assert quick.grid.nets == full.grid.nets and {len(t) for t in quick.grid.topologies} == {1, 2}
+    # Only the budget is reduced: PPO's other settings and PopSAN's constants are the full one's.
+    budget = ("envs", "updates", "eval_envs")
+    assert {k: v for k, v in vars(quick.ppo).items() if k not in budget} == \
+        {k: v for k, v in vars(full.ppo).items() if k not in budget}
+    assert quick.popsan == full.popsan and quick.snn == full.snn
+
+
+def test_tiny_antv4_popsan_sweep_end_to_end(tmp_path):
+
+    root = Path(__file__).resolve().parents[1]
+    cmd = [sys.executable, "-m", "sweep", "+experiment=antv4_popsan", "seeds=1", "grid.topologies=[[8],[8,8]]",
+           "ppo.envs=8", "ppo.updates=2", "ppo.eval_envs=2", "popsan.critic=[16,16]",
+           "+task.options.max_episode_steps=50", "+task.options.nthread=1",
+           "executor.workers=1", "executor.threads_per_worker=1", "progress=false",
+           f"results_dir={tmp_path}/s"]
+    proc = subprocess.run(cmd, cwd=tmp_path, env={**os.environ, "PYTHONPATH": str(root)},
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    with sqlite3.connect(tmp_path / "s" / "ledger.sqlite") as db:
+        rows = db.execute("SELECT net, layers, status, eval_return FROM runs ORDER BY net, layers").fetchall()
+    assert [(n, lay, st) for n, lay, st, _ in rows] == [
+        ("popsan", 1, "ok"), ("popsan", 2, "ok"), ("snn", 1, "ok"), ("snn", 2, "ok")]
+    assert all(math.isfinite(r[3]) for r in rows)
+    report = (tmp_path / "s" / "report.md").read_text()
+    assert "median ratio of our SNN to PopSAN" in report
+    assert (tmp_path / "s" / "figures" / "ant_v4_popsan_boxplots.png").exists()
