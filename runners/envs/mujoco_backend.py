@@ -130,19 +130,36 @@ class WarpBackend:
         for _ in range(self.nstep):
             self.mjw.step(self.m, self.d)
 
+    def _torch_stream(self):
+        return self.wp.stream_from_torch(torch.cuda.current_stream(self.device))
+
+    def _after_torch(self) -> None:
+        """Order the Warp stream after torch's pending work on the shared arrays."""
+        if self.wdev.is_cuda:
+            self.wp.get_stream(self.wdev).wait_stream(self._torch_stream())
+
+    def _before_torch(self) -> None:
+        """Order torch's stream after the Warp work just queued."""
+        if self.wdev.is_cuda:
+            self._torch_stream().wait_stream(self.wp.get_stream(self.wdev))
+
     def step(self, ctrl: torch.Tensor) -> None:
         """ctrl: [S, nu] on the Warp device."""
         self.ctrl.copy_(ctrl)
         wp = self.wp
         with wp.ScopedDevice(self.wdev):
-            if not self.wdev.is_cuda:
-                self._substeps()
-                return
+            self._after_torch()
             if self._graph is None:
-                with wp.ScopedCapture() as capture:
-                    self._substeps()
-                self._graph = capture.graph
-            wp.capture_launch(self._graph)
+                # A real step; on CUDA it also loads every kernel, which a
+                # capture cannot do. Then record (not run) the substeps once.
+                self._substeps()
+                if self.wdev.is_cuda:
+                    with wp.ScopedCapture() as capture:
+                        self._substeps()
+                    self._graph = capture.graph
+            else:
+                wp.capture_launch(self._graph)
+            self._before_torch()
 
     def reset(self, mask: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
         """As :meth:`CpuBackend.reset`, without a host sync: masked writes, then
@@ -150,10 +167,14 @@ class WarpBackend:
         self._mask.copy_(mask)
         m = self._mask[:, None]
         with self.wp.ScopedDevice(self.wdev):
+            self._after_torch()
             self.mjw.reset_data(self.m, self.d, reset=self._wmask)
+            self._before_torch()
             self.qpos.copy_(torch.where(m, qpos.to(self.qpos.dtype), self.qpos))
             self.qvel.copy_(torch.where(m, qvel.to(self.qvel.dtype), self.qvel))
+            self._after_torch()
             self.mjw.forward(self.m, self.d)
+            self._before_torch()
 
 
 def make_backend(model: mujoco.MjModel, nsim: int, nstep: int, backend: str = "cpu",
