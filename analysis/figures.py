@@ -240,7 +240,7 @@ def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
                 continue
             (line,) = ax.plot(q["step"], q["median"], lw=1.5, label=arch)
             ax.fill_between(q["step"], q["q1"], q["q3"], color=line.get_color(), alpha=0.2)
-        ax.set_title(f"{net_title(net)}: best {top} by median")
+        ax.set_title(f"{net_title(net)}: best {len(best)} by median")
         ax.set_xlabel("epoch" if task == "tracking" else "update")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)

@@ -135,6 +135,7 @@ def _provenance(b: _Builder, sweep: Sweep):
             ("device", meta.get("device")),
             ("machine", json.dumps(meta.get("machine")) if isinstance(meta.get("machine"), dict)
              else meta.get("machine")),
+            ("invocations", meta.get("invocations", "-")),
             ("created", _time(meta.get("created_at"))),
             ("updated", _time(meta.get("updated_at"))),
         ]

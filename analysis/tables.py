@@ -145,8 +145,8 @@ def _cell(v, digits: int) -> str:
             return "-"
         if digits == 0 or (float(v).is_integer() and abs(v) >= 1e3):
             return f"{v:,.0f}"
-        if v != 0 and abs(v) < 1:
-            return f"{v:.4g}"  # losses and probabilities keep 4 significant digits
+        if v != 0 and abs(v) < 0.1:
+            return f"{v:.3g}"  # small losses keep 3 significant digits
         return f"{v:,.{digits}f}"
     if isinstance(v, (int, np.integer)):
         return f"{v:,}" if abs(v) >= 10000 else str(v)
