@@ -33,9 +33,12 @@ NET_ORDER = ("ann", "snn", "popsan", "sg", "lsg")
 """Panel order of the known network types; unknown ones follow alphabetically."""
 
 SCORED_STATUSES = ("ok", "diverged")
-"""Run statuses whose score enters the statistics. A diverged run is a result
-of its seed (training stopped, e.g. on a non-finite loss); dropping it would
-bias the seed distribution upwards. It counts only where it has a finite score."""
+"""Run statuses whose score enters the statistics, where the score is finite.
+A diverged run is a result of its seed (training stopped, e.g. on a
+non-finite loss), so it would count with its score; the runners record none
+for it, so in practice it is left out, and the report counts such runs per
+topology (``diverged`` column of :func:`analysis.stats.summary`) so that the
+bias this leaves (the surviving seeds look better) stays visible."""
 
 RUN_COLUMNS = (
     "sweep", "run_id", "job_id", "task", "net", "topology", "arch", "layers",
@@ -99,13 +102,14 @@ class Sweep:
 
     ``runs``: one row per run (:data:`RUN_COLUMNS`). ``curves``: one row per
     (run, update or epoch): ``run_id, sweep, task, net, arch, layers, seed,
-    step`` and one column per curve key of the ledger. ``jobs``: the ledger's
-    jobs table plus ``sweep``. ``meta``: per sweep name, its decoded meta table.
+    step`` and one column per curve key of the ledger. ``jobs`` and
+    ``attempts``: the ledger's tables plus ``sweep``. ``meta``: per sweep name, its decoded meta table.
     """
 
     runs: pd.DataFrame
     curves: pd.DataFrame
     jobs: pd.DataFrame
+    attempts: pd.DataFrame = field(default_factory=pd.DataFrame)
     meta: dict[str, dict] = field(default_factory=dict)
     sources: list[Path] = field(default_factory=list)
 
@@ -221,7 +225,7 @@ def load(sources: Path | str | Sequence[Path | str]) -> Sweep:
     """
     if isinstance(sources, (str, Path)):
         sources = [sources]
-    runs, curves, jobs, meta, paths = [], [], [], {}, []
+    runs, curves, jobs, attempts, meta, paths = [], [], [], [], {}, []
     for source in sources:
         path = ledger_path(source)
         con = _connect(path)
@@ -232,6 +236,7 @@ def load(sources: Path | str | Sequence[Path | str]) -> Sweep:
             if name in meta:
                 name = f"{name} ({path.parent})"
             j = _read_table(con, "jobs")
+            a = _read_table(con, "attempts")
             r = _tidy_runs(_read_table(con, "runs"), j, name)
         finally:
             con.close()
@@ -240,10 +245,14 @@ def load(sources: Path | str | Sequence[Path | str]) -> Sweep:
         curves.append(_curves(r))
         runs.append(r.drop(columns=["curve"], errors="ignore"))
         jobs.append(j.assign(sweep=name) if not j.empty else j)
+        attempts.append(a.assign(sweep=name) if not a.empty else a)
     runs_df = pd.concat(runs, ignore_index=True) if runs else pd.DataFrame(columns=RUN_COLUMNS)
     curves_df = pd.concat([c for c in curves if not c.empty] or curves[:1], ignore_index=True)
     jobs_df = pd.concat([j for j in jobs if not j.empty] or [pd.DataFrame()], ignore_index=True)
-    return Sweep(runs=runs_df, curves=curves_df, jobs=jobs_df, meta=meta, sources=paths)
+    attempts_df = pd.concat([a for a in attempts if not a.empty] or [pd.DataFrame()],
+                            ignore_index=True)
+    return Sweep(runs=runs_df, curves=curves_df, jobs=jobs_df, attempts=attempts_df, meta=meta,
+                 sources=paths)
 
 
 def load_runs(sources: Path | str | Sequence[Path | str]) -> pd.DataFrame:

@@ -196,7 +196,7 @@ def _task_section(b: _Builder, sweep: Sweep, task: str):
     b.table(summ.drop(columns=["task"]), f"{task}_summary",
             f"{title}: per (net, topology) quartiles and IQM with 95% stratified-bootstrap CI "
             f"({BOOTSTRAP_REPS} resamples, seed {SEED})",
-            digits={"layers": 0, "width": 0, "n_params": 0, "n": 0})
+            digits={"layers": 0, "width": 0, "n_params": 0, "n": 0, "diverged": 0})
     for x, y in COMPARISONS:
         if not {x, y} <= set(nets):
             continue
@@ -247,6 +247,15 @@ def _problems(b: _Builder, sweep: Sweep):
         b.para("None.")
     else:
         b.table(prob, "problems", "Diverged and failed runs with their reasons", digits=0)
+    att = sweep.attempts
+    if not att.empty and "outcome" in att:
+        bad = att[att["outcome"].notna() & (att["outcome"] != "ok")]
+        if not bad.empty:
+            bad = bad.assign(error=bad["error"].map(
+                lambda e: e.strip().splitlines()[-1] if isinstance(e, str) and e.strip() else ""))
+            b.table(bad[["job_id", "attempt", "outcome", "error"]].reset_index(drop=True),
+                    "failed_attempts", "Attempts that did not succeed (a job is retried up to "
+                    "max_attempts; a later attempt may have succeeded)", digits=0)
     jobs = sweep.jobs
     if not jobs.empty and "error" in jobs:
         failed = jobs[jobs["error"].notna() & (jobs["error"].astype(str).str.strip() != "")]
@@ -305,15 +314,21 @@ th, td { border: 1px solid #ccc; padding: 2px 6px; } th { background: #f0f0f0; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; }
 figure { margin: 0.5em 0 1.5em; } figure img { max-width: 100%; }
 figcaption, .caption { font-style: italic; color: #444; margin: 0.2em 0; }
+nav.toc { margin: 0.5em 0 1em; font-size: 0.9em; }
 pre { background: #f6f6f6; padding: 0.6em; overflow-x: auto; font-size: 0.8em; }
 """
 
 
 def _render_html(blocks: Sequence[Block], title: str) -> str:
     out = []
-    for bl in blocks:
+    toc = [(f"s{i}", bl.text) for i, bl in enumerate(blocks)
+           if bl.kind == "heading" and bl.level == 2]
+    for i, bl in enumerate(blocks):
         if bl.kind == "heading":
-            out.append(f"<h{bl.level}>{_inline_md_to_html(bl.text)}</h{bl.level}>")
+            out.append(f'<h{bl.level} id="s{i}">{_inline_md_to_html(bl.text)}</h{bl.level}>')
+            if bl.level == 1 and toc:
+                out.append('<nav class="toc">Contents: ' + " | ".join(
+                    f'<a href="#{a}">{_inline_md_to_html(t)}</a>' for a, t in toc) + "</nav>")
         elif bl.kind == "para":
             out.append(f"<p>{_inline_md_to_html(bl.text)}</p>")
         elif bl.kind == "table":

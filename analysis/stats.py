@@ -191,14 +191,18 @@ def summary(runs: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFrame
     """Per (task, net, arch): runs, quartiles, IQM and its 95% bootstrap CI.
 
     ``runs``: the tidy run table. Only scored runs count
-    (:func:`analysis.load.scored`). Columns: ``task, net, arch, layers, width,
-    n_params, n, q1, median, q3, iqm, iqm_low, iqm_high``. The bootstrap of
+    (:func:`analysis.load.scored`); ``diverged`` counts the group's diverged
+    runs without a score, which the statistics leave out. Columns: ``task, net,
+    arch, layers, width, n_params, n, diverged, q1, median, q3, iqm, iqm_low,
+    iqm_high``. The bootstrap of
     each group uses ``seed`` plus the group's index, so groups are independent
     yet reproducible.
     """
-    cols = ["task", "net", "arch", "layers", "width", "n_params", "n", "q1",
+    cols = ["task", "net", "arch", "layers", "width", "n_params", "n", "diverged", "q1",
             "median", "q3", "iqm", "iqm_low", "iqm_high"]
     ok = scored(runs)
+    lost = runs[(runs["status"] == "diverged") & ~runs.index.isin(ok.index)]
+    lost = lost.groupby(["task", "net", "arch"]).size()
     rows = []
     for i, ((task, net, arch), g) in enumerate(ok.groupby(["task", "net", "arch"], sort=True)):
         x = g["score"].to_numpy(float)
@@ -206,7 +210,8 @@ def summary(runs: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFrame
         est, low, high = bootstrap_ci([x], iqm, reps=reps, seed=seed + i)
         rows.append(dict(task=task, net=net, arch=arch, layers=int(g["layers"].iloc[0]),
                          width=int(g["width"].iloc[0]),
-                         n_params=float(g["n_params"].median()), n=len(x), q1=q1,
+                         n_params=float(g["n_params"].median()), n=len(x),
+                         diverged=int(lost.get((task, net, arch), 0)), q1=q1,
                          median=med, q3=q3, iqm=est, iqm_low=low, iqm_high=high))
     out = pd.DataFrame(rows, columns=cols)
     net_rank = {n: i for i, n in enumerate(NET_ORDER)}

@@ -108,6 +108,11 @@ def write_ledger(path: Path, runs, meta=None, job_errors=None) -> Path:
                     (key, t["task"], t["net"], json.dumps(t["topology"]),
                      json.dumps([m["seed"] for m in members]), json.dumps({}), status,
                      1, 0.0, 1.0, 1.0, "w0", job_errors.get(key)))
+        if key in job_errors:
+            con.executemany("INSERT INTO attempts VALUES (?,?,?,?,?,?)",
+                            [(key, a, 0.0, 1.0, "error", job_errors[key]) for a in (1, 2)])
+        elif status == "done":
+            con.execute("INSERT INTO attempts VALUES (?,?,?,?,?,?)", (key, 1, 0.0, 1.0, "ok", None))
         for m in members:
             score = m.get("score")
             loss = m["task"] == "tracking"
@@ -141,6 +146,7 @@ def test_load_tidy_table(tmp_path):
     assert len(sweep.curves) == len(runs) * 3
     assert {"step", "episode_return", "kl"} <= set(sweep.curves.columns)
     assert sweep.meta["synthetic"]["git_commit"] == "0123456789abcdef"
+    assert set(sweep.attempts["outcome"]) == {"ok"} and len(sweep.attempts) == len(sweep.jobs)
 
 
 def test_tracking_scored_by_loss(tmp_path):
