@@ -21,7 +21,9 @@ One forward, for obs [K, B, obs_dim] (already scaled by PPO's running scaler):
 3. Decoder. Firing rate of each output neuron over the T ticks; action j's mean
    is tanh(w_j . rate_j + b_j) over its own population only (Tang's grouped
    ``Conv1d(A, A, out_pop, groups=A)``). PPO samples around this mean with the
-   shared state-independent log-std, like for the other nets.
+   shared state-independent log-std (init 0), like for the other nets: that
+   Gaussian head is our PPO adaptation (SPEC §5); Tang's published code is
+   TD3/SAC/DDPG, whose deterministic actor ends in the same tanh.
 4. Critic. ReLU MLP (widths ``PopSANConfig.critic``) on the scaled observation.
 
 Pseudo-gradients, as in Tang et al.'s code (``popsan_drl/popsan_*/popsan.py``):
@@ -142,7 +144,9 @@ class PopSAN(ActorCritic):
     Reuses :class:`ActorCritic`'s layout with the population sizes: ``trunk``
     maps the obs_dim * pop_size encoder neurons through the hidden layers, and
     ``actor`` is the output-population layer (topology[-1] -> A * out_pop);
-    ``critic`` is replaced by the ReLU MLP on the observation.
+    ``critic`` (the base's single head, drawn and discarded: that only moves
+    each member's generator on) is replaced by the ReLU MLP on the observation,
+    and ``log_std`` is re-made with A entries.
     """
 
     def __init__(self, members: int, obs_dim: int, act_dim: int, topology: list[int],
@@ -173,7 +177,7 @@ class PopSAN(ActorCritic):
         numbers as the tick-major loop of Tang et al., fewer and larger ops).
         """
         x = self.encoder(obs)                                                # [K, T, B, obs*pop]
-        k, ticks, b = x.shape[:3]
+        ticks, b = x.shape[1:3]
         for layer in [*self.trunk, self.actor]:
             syn = layer(x.flatten(1, 2)).unflatten(1, (ticks, b))            # [K, T, B, n]
             c = v = s = torch.zeros_like(syn[:, 0])   # zeroed at every forward
