@@ -213,9 +213,11 @@ class LocalPool:
                 slot.conn.send(None)
             except (BrokenPipeError, OSError):
                 pass
-        deadline = time.monotonic() + 5.0
+        # Idle workers hold no state worth a slow interpreter teardown (torch's
+        # can take seconds): a short grace, then kill. Busy ones are killed now.
+        deadline = time.monotonic() + 0.5
         for slot in self.slots:
-            if slot.job_id is not None:  # busy: do not wait for a training run
+            if slot.job_id is not None:
                 slot.proc.kill()
             slot.proc.join(max(0.0, deadline - time.monotonic()))
             if slot.proc.is_alive():

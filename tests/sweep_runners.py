@@ -33,16 +33,14 @@ def raising(spec, on_update=None):
     return fake(spec, on_update)
 
 
-def kill_once(spec, on_update=None):
-    """The first attempt of a selected job SIGKILLs its own worker process
-    mid-job; the retry succeeds."""
-    _once(spec, lambda: os.kill(os.getpid(), signal.SIGKILL))
-    return fake(spec, on_update)
-
-
-def segfault_once(spec, on_update=None):
-    """As kill_once, with a real segmentation fault."""
-    _once(spec, lambda: ctypes.string_at(0))
+def die_once(spec, on_update=None):
+    """The first attempt of a selected job kills its own worker process mid-job,
+    by SIGKILL (net snn) or by a real segmentation fault (other nets); the
+    retry succeeds."""
+    if spec.net == "snn":
+        _once(spec, lambda: os.kill(os.getpid(), signal.SIGKILL))
+    else:
+        _once(spec, lambda: ctypes.string_at(0))
     return fake(spec, on_update)
 
 

@@ -1,0 +1,127 @@
+"""Configs compose, grids expand to the paper's sizes, ids are stable, and bad
+configs stop with exit code 2 before anything is written."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sweep.__main__ import main
+from sweep.config import CONF_DIR, load
+from sweep.expand import expand, grid_runs, job_id, run_id
+
+ROOT = Path(__file__).resolve().parents[1]
+EXPERIMENTS = sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml"))
+
+
+@pytest.mark.parametrize("name", EXPERIMENTS)
+def test_every_experiment_composes(name):
+    cfg = load([f"+experiment={name}"])
+    assert cfg.name == name
+    assert expand(cfg)
+
+
+@pytest.mark.parametrize("name", ["cartpole_grid", "ant_grid", "tracking_grid"])
+@pytest.mark.parametrize("k", [0, 4])
+def test_full_grids_are_1200_runs(name, k):
+    cfg = load([f"+experiment={name}", f"seeds_per_job={k}"])
+    runs = grid_runs(cfg)
+    jobs = expand(cfg)
+    assert len(runs) == 1200 == len({r.run_id for r in runs})
+    assert sorted(r.run_id for j in jobs for r in j.runs) == sorted(r.run_id for r in runs)
+    assert len(jobs) == (1200 if k == 0 else 300)
+    assert len(cfg.grid.topologies) == 30
+
+
+def test_task_brings_its_ppo_settings():
+    cart, ant, v4 = (load([f"task={t}"]) for t in ("cartpole", "ant", "ant_v4"))
+    assert (cart.ppo.envs, cart.ppo.mini_batches, cart.ppo.value_loss_scale, cart.ppo.updates) == (512, 1, 2.0, 100)
+    assert (ant.ppo.envs, ant.ppo.mini_batches, ant.ppo.value_loss_scale, ant.ppo.grad_norm_clip) == (4096, 2, 1.0, 0.0)
+    assert v4.ppo == ant.ppo
+    assert load(["+experiment=tracking_grid"]).grid.nets == ["sg", "lsg"]
+
+
+def test_command_line_contract(tmp_path):
+    cfg = load(["task=ant_v4", "grid.topologies=[[64],[64,64]]", "grid.nets=[ann,snn]", "seeds=5",
+                "snn.decay=0.3", "snn.threshold=0.6", "snn.surrogate=sigmoid", "snn.width=0.4",
+                "ppo.updates=7", "ppo.envs=32", f"results_dir={tmp_path}/x", "dry_run=true",
+                "report=false", "seeds_per_job=2", "executor=local", "executor.workers=3",
+                "device=cpu", "max_attempts=4"])
+    assert cfg.task.name == "ant_v4" and cfg.grid.topologies == [[64], [64, 64]]
+    assert (cfg.seeds, cfg.snn.decay, cfg.snn.threshold, cfg.snn.surrogate, cfg.snn.width) == (5, 0.3, 0.6, "sigmoid", 0.4)
+    assert (cfg.ppo.updates, cfg.ppo.envs, cfg.seeds_per_job, cfg.executor.workers, cfg.max_attempts) == (7, 32, 2, 3, 4)
+    assert cfg.results_dir == f"{tmp_path}/x" and cfg.dry_run and not cfg.report
+    jobs = expand(cfg)
+    assert {"ant_v4.ann.64x64.s0-1", "ant_v4.ann.64x64.s2-3", "ant_v4.ann.64x64.s4"} <= {j.job_id for j in jobs}
+    assert len(jobs) == 2 * 2 * 3
+    assert jobs[0].spec["snn"]["decay"] == 0.3 and jobs[0].spec["ppo"]["updates"] == 7
+
+
+def test_job_ids_are_stable_and_run_ids_ignore_grouping():
+    cfg = load(["+experiment=cartpole_grid", "seeds_per_job=4"])
+    first, again = expand(cfg), expand(load(["+experiment=cartpole_grid", "seeds_per_job=4"]))
+    assert [j.job_id for j in first] == [j.job_id for j in again]
+    # a resumed sweep re-forms exactly the jobs that did not finish
+    finished = {r.run_id for j in first[::3] for r in j.runs}
+    rest = expand(cfg, finished)
+    assert [j.job_id for j in rest] == [j.job_id for j in first if j not in first[::3]]
+    # the same runs whatever the grouping
+    one = load(["+experiment=cartpole_grid", "seeds_per_job=1"])
+    assert {r.run_id for j in expand(one) for r in j.runs} == {r.run_id for j in first for r in j.runs}
+    assert run_id("cartpole", "snn", [64, 64], 3) == "cartpole.snn.64x64.s3"
+    assert job_id("cartpole", "snn", [64], [0, 1, 2, 3]) == "cartpole.snn.64.s0-3"
+    assert job_id("cartpole", "snn", [64], [0, 2]) == "cartpole.snn.64.s0_2"
+
+
+def test_dry_run_prints_and_writes_nothing(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["+experiment=cartpole_grid", "dry_run=true", "seeds_per_job=4"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert "jobs: 1200" in out
+    assert any("4 seeds per job" in line and "300 jobs" in line for line in out)
+    assert any(line.strip().startswith("cartpole.") for line in out)
+    assert list(tmp_path.iterdir()) == []
+
+
+BAD = [
+    (["foo=1"], "foo"),
+    (["ppo.nope=1"], "ppo.nope"),
+    (["task=nope"], "task"),
+    (["+experiment=nope"], "experiment"),
+    (["grid.nets=[ann,lsg]"], "grid.nets"),
+    (["snn.surrogate=triangle"], "snn.surrogate"),
+    (["executor=dask"], "executor"),
+    (["executor.name=dask"], "executor.name"),
+    (["grid.topologies=[[64],[]]"], "grid.topologies"),
+    (["grid.topologies=[[64,0]]"], "grid.topologies"),
+    (["grid.topologies=[]"], "grid.topologies"),
+    (["seeds=0"], "seeds"),
+    (["seeds=abc"], "seeds"),
+    (["max_attempts=0"], "max_attempts"),
+    (["device=tpu"], "device"),
+    (["runner=nowhere:fn"], "runner"),
+    (["grid.topologies=[[64]"], "grid.topologies"),
+]
+
+
+@pytest.mark.parametrize("overrides,key", BAD, ids=[" ".join(o) for o, _ in BAD])
+def test_bad_config_exits_2_naming_the_key(overrides, key, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["+experiment=smoke", f"results_dir={tmp_path}/sweep", *overrides]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and key in err, err
+    assert list(tmp_path.iterdir()) == []  # no sweep folder, no outputs/
+
+
+def test_python_dash_m_sweep_exit_codes(tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    bad = subprocess.run([sys.executable, "-m", "sweep", "+experiment=smoke", "seeds=0",
+                          f"results_dir={tmp_path}/s"], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert bad.returncode == 2 and "seeds" in bad.stderr and not (tmp_path / "s").exists()
+    dry = subprocess.run([sys.executable, "-m", "sweep", "+experiment=ant_grid", "dry_run=true"],
+                         cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert dry.returncode == 0 and "jobs: 1200" in dry.stdout.splitlines()
+    assert list(tmp_path.iterdir()) == []

@@ -1,0 +1,146 @@
+"""The driver with real worker processes and stand-in runners
+(tests/sweep_runners.py): resume, retry after a worker death or a raising job,
+diverged results, the folder lock, and a SIGKILLed driver."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from sweep.__main__ import main
+from sweep.lock import SweepLock
+
+ROOT = Path(__file__).resolve().parents[1]
+# 2 nets x 2 topologies x 2 seeds = 8 runs of the fake runner, 2 workers
+BASE = ["+experiment=smoke", "grid.topologies=[[4],[8]]", "seeds=2", "report=false",
+        "executor.workers=2"]
+
+
+def sweep(tmp_path, *overrides, runner="fake") -> int:
+    return main([*BASE, f"results_dir={tmp_path / 'sweep'}", f"runner=tests.sweep_runners:{runner}",
+                 *overrides])
+
+
+def query(tmp_path, sql, *args):
+    con = sqlite3.connect(tmp_path / "sweep" / "ledger.sqlite")
+    try:
+        return con.execute(sql, args).fetchall()
+    finally:
+        con.close()
+
+
+def test_sweep_records_everything_and_resume_skips_finished(tmp_path, capsys):
+    assert sweep(tmp_path, "+task.options.diverge_net=snn") == 0
+    runs = query(tmp_path, "SELECT run_id, status, reason, finished_at, job_id FROM runs ORDER BY run_id")
+    assert len(runs) == 8
+    # a diverged run is a result, not a failure
+    assert sorted(r[0] for r in runs if r[1] == "diverged") == ["cartpole.snn.4.s1", "cartpole.snn.8.s1"]
+    assert {r[2] for r in runs if r[1] == "diverged"} == {"non-finite loss"}
+    assert {r[1] for r in runs if r[1] != "diverged"} == {"ok"}
+    assert query(tmp_path, "SELECT COUNT(*) FROM attempts WHERE outcome = 'ok'") == [(8,)]
+    meta = dict(query(tmp_path, "SELECT key, value FROM meta"))
+    for key in ("name", "config", "command", "git_commit", "git_dirty", "versions", "machine",
+                "device", "created_at", "updated_at"):
+        assert key in meta
+    assert json.loads(meta["config"])["seeds"] == 2
+    assert json.loads(meta["versions"])["torch"]
+    # the documented columns of `runs` (docs/ledger.md) are there
+    cols = {c[1] for c in query(tmp_path, "PRAGMA table_info(runs)")}
+    assert {"job_id", "task", "net", "topology", "seed", "status", "eval_return", "train_seconds",
+            "eval_seconds", "n_params", "layers", "width", "curve", "metrics"} <= cols
+    assert (tmp_path / "sweep" / "sweep.log").read_text().count(" INFO done cartpole.") == 8
+
+    again = ["+task.options.diverge_net=snn"]
+    assert sweep(tmp_path, *again) == 0  # the same command again: nothing to do
+    assert query(tmp_path, "SELECT COUNT(*) FROM attempts") == [(8,)]
+
+    capsys.readouterr()
+    assert sweep(tmp_path, *again, "ppo.updates=4") == 2  # other settings: refused, named
+    assert "ppo.updates: 3 -> 4" in capsys.readouterr().err
+
+    assert sweep(tmp_path, *again, "seeds=3") == 0  # a larger grid adds its runs, keeps the old
+    after = dict(query(tmp_path, "SELECT run_id, finished_at FROM runs"))
+    assert len(after) == 12 and all(after[r[0]] == r[3] for r in runs)
+    assert query(tmp_path, "SELECT COUNT(*) FROM attempts") == [(12,)]
+
+
+def test_worker_death_costs_one_attempt(tmp_path):
+    """SIGKILL (the snn job) and a segfault (the ann job) inside real workers."""
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    code = sweep(tmp_path, f"+task.options.marker_dir={marks}", "+task.options.fail_width=8",
+                 "+task.options.sleep=0.2", runner="die_once")
+    assert code == 0
+    assert {s for (s,) in query(tmp_path, "SELECT status FROM runs")} == {"ok"}
+    for net, sig in (("snn", "SIGKILL"), ("ann", "SIGSEGV")):
+        rows = query(tmp_path, "SELECT attempt, outcome, error FROM attempts WHERE job_id = ? "
+                               "ORDER BY attempt", f"cartpole.{net}.8.s0")
+        assert [(r[0], r[1]) for r in rows] == [(1, "worker_died"), (2, "ok")]
+        assert sig in rows[0][2]
+    assert query(tmp_path, "SELECT COUNT(*) FROM attempts WHERE outcome != 'ok'") == [(4,)]
+
+
+def test_raising_job_fails_after_max_attempts_others_complete(tmp_path):
+    code = sweep(tmp_path, "max_attempts=2", "+task.options.fail_net=snn", "+task.options.fail_width=8",
+                 runner="raising")
+    assert code == 1
+    runs = dict(query(tmp_path, "SELECT run_id, status FROM runs"))
+    failed = {k for k, v in runs.items() if v == "failed"}
+    assert failed == {"cartpole.snn.8.s0", "cartpole.snn.8.s1"}
+    assert all(v == "ok" for k, v in runs.items() if k not in failed)
+    reason = query(tmp_path, "SELECT reason FROM runs WHERE run_id = 'cartpole.snn.8.s0'")[0][0]
+    assert "deliberate failure" in reason
+    status, attempts, error = query(tmp_path, "SELECT status, attempts, error FROM jobs "
+                                              "WHERE job_id = 'cartpole.snn.8.s0'")[0]
+    assert (status, attempts) == ("failed", 2)
+    assert "Traceback" in error and "RuntimeError: deliberate failure" in error
+    assert query(tmp_path, "SELECT outcome FROM attempts WHERE job_id = 'cartpole.snn.8.s0'") == [("error",)] * 2
+
+
+def test_second_driver_is_refused(tmp_path, capsys):
+    folder = tmp_path / "sweep"
+    folder.mkdir()
+    with SweepLock(folder):
+        assert sweep(tmp_path) == 2
+    err = capsys.readouterr().err
+    assert "in use by another sweep driver" in err and f"pid {os.getpid()}" in err
+    assert not (folder / "ledger.sqlite").exists()
+
+
+def test_driver_sigkill_then_rerun_has_every_run_once(tmp_path):
+    # 2 nets x 2 topologies x 6 seeds = 24 jobs of 0.4 s on 2 workers
+    args = [sys.executable, "-m", "sweep", *BASE, "seeds=6", "runner=tests.sweep_runners:fake",
+            "+task.options.sleep=0.4", f"results_dir={tmp_path / 'sweep'}"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    driver = subprocess.Popen(args, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ledger = tmp_path / "sweep" / "ledger.sqlite"
+    deadline = time.monotonic() + 120
+    done = []
+    while time.monotonic() < deadline and len(done) < 4:
+        time.sleep(0.2)
+        if ledger.exists():
+            try:
+                done = query(tmp_path, "SELECT run_id, finished_at FROM runs WHERE status = 'ok'")
+            except sqlite3.OperationalError:  # schema not there yet, or the writer holds the lock
+                pass
+    assert driver.poll() is None, "the sweep finished before it could be killed"
+    driver.send_signal(signal.SIGKILL)
+    driver.wait()
+    done = dict(query(tmp_path, "SELECT run_id, finished_at FROM runs WHERE status = 'ok'"))
+    assert 4 <= len(done) < 24
+
+    rerun = subprocess.run(args, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr
+    runs = query(tmp_path, "SELECT run_id, status, finished_at FROM runs")
+    assert len(runs) == 24 and {r[1] for r in runs} == {"ok"}
+    assert all(done[r[0]] == r[2] for r in runs if r[0] in done)  # finished work was kept
+    ok = query(tmp_path, "SELECT job_id, COUNT(*) FROM attempts WHERE outcome = 'ok' GROUP BY job_id")
+    assert len(ok) == 24 and {n for _, n in ok} == {1}  # nothing ran twice to completion
+    assert query(tmp_path, "SELECT COUNT(*) FROM attempts WHERE finished_at IS NULL") == [(0,)]
