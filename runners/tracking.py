@@ -1,0 +1,359 @@
+"""The multimodal tracking task (SPEC §4, paper Fig. 7): an SNN reconstructs a
+sum of sinusoids step by step, trained with SG or LSG.
+
+Dataset: each signal is s(t) = sum_i A_i sin(f_i t + phi_i) over 16 sinusoids,
+A ~ U[0, 1], f ~ U[0, 2], phi ~ U[0, pi], t = k * dt (dt 0.01, k < 2000), 512
+training and 512 validation signals. They are generated on the fly from
+``data_seed`` alone, so every member (seed) of a job and every job of a sweep
+sees the same signals: the member seeds vary only the network initialisation
+and the order of the training batches.
+
+Network: s(t) enters as the input current of the first layer (no encoder);
+hidden layers are ``StackedLinear`` + spiking ``LIF``; the readout is one
+``StackedLinear`` to a single non-spiking LIF whose membrane is the prediction.
+Every parameter carries the leading member dimension K of runners/networks.py,
+so the seeds of a job train in one process exactly like the RL runs.
+
+Training: BPTT over the signal (membranes start at zero for every signal),
+per-member MSE, batch 32, Adam lr 1e-3 (paper Table 1). With a ``window``
+shorter than the signal, truncated BPTT: each window is one optimizer step and
+the membranes cross into the next window detached.
+
+Training methods (``spec.net``):
+
+- ``sg``: the fixed surrogate of ``spec.snn`` (Table 1: rectangular, width 0.5,
+  decay 0.2, threshold 0.5).
+- ``lsg``: our reading of Lian et al., IJCAI 2023 ("Learnable Surrogate
+  Gradient", as far as public text shows; SPEC §4). Each LIF layer, per
+  member, has one learnable decay beta = sigmoid(b), initialised to 0.2, used
+  in v[t] = beta v[t-1] (1 - s[t-1]) + I[t]; the rectangular surrogate's width
+  is tied to it, a = 2 v_thr sqrt(1 + beta^2), recomputed from the current
+  beta at every forward. The tie carries no gradient (runners/surrogates.py
+  detaches a tensor width): b learns only through the membrane dynamics, and
+  the width follows. The non-spiking readout's decay is learnable too
+  (``learn_readout_decay``, a choice: it is a layer with a decay, and Lian et
+  al. make every layer's decay trainable).
+
+Layer-major evaluation: a feed-forward SNN's layer l at time t depends only on
+layer l-1 at time t and on its own past, so each layer is run over the whole
+window before the next one. This is the same arithmetic as stepping the network
+through time, but lets one batched matmul per layer serve every time step;
+only the elementwise LIF recurrence loops over time.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import torch
+from torch import nn
+
+from .envs.base import member_generators
+from .networks import LIF, StackedLinear
+from .optim import MemberAdam
+from .run import _finite_or_none, _sync
+from .spec import RunSpec, SNNConfig
+
+NETS = ("sg", "lsg")
+INIT_SALT = 2  # network-init stream of a member, as in runners/run.py
+BATCH_SALT = 4  # batch-order stream of a member
+TRAIN_DATA_SALT, VAL_DATA_SALT = 5, 6  # the two dataset streams of data_seed
+
+
+@dataclass
+class TrackingOptions:
+    """``spec.task_options`` of the tracking task (SPEC §4, paper Table 1)."""
+
+    data_seed: int = 0
+    """Seed of the dataset; the same for every member and job."""
+    train_size: int = 512
+    """Training signals (Table 1: 512)."""
+    val_size: int = 512
+    """Validation signals (Table 1: 512)."""
+    length: int = 2000
+    """Samples per signal (Table 1: 2000 = 20 s at dt 0.01)."""
+    dt: float = 0.01
+    """Sample spacing in seconds: t = k * dt."""
+    sinusoids: int = 16
+    """Sinusoids per signal (SPEC §4: 16)."""
+    epochs: int = 20
+    """Passes over the training set (> 0). The paper does not state it."""
+    batch_size: int = 32
+    """Signals per minibatch (Table 1: 32)."""
+    learning_rate: float = 1e-3
+    """Adam learning rate (Table 1: 1e-3)."""
+    window: int = 0
+    """BPTT window in samples; 0 = the whole signal (one step per minibatch)."""
+    eval_window: int = 250
+    """Time chunk for validation (no gradient; only bounds memory, same result)."""
+    eval_batch: int = 128
+    """Validation signals per forward (only bounds memory)."""
+    decay_init: float = 0.2
+    """LSG: initial beta of every learnable decay, in (0, 1) (Table 1: 0.2)."""
+    learn_readout_decay: bool = True
+    """LSG: the non-spiking readout's decay is learnable too (a choice)."""
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "TrackingOptions":
+        """Unknown keys raise, so a typo in a config is not silently ignored."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise KeyError(f"unknown tracking option '{unknown[0]}'; allowed: {', '.join(sorted(names))}")
+        opts = cls(**d)
+        if not 0 < opts.decay_init < 1:
+            raise ValueError(f"decay_init must lie in (0, 1), got {opts.decay_init}")
+        return opts
+
+
+def make_signals(n: int, length: int, generator: torch.Generator, sinusoids: int = 16,
+                 dt: float = 0.01) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """``n`` signals s(t) = sum_i A_i sin(f_i t + phi_i) at t = k * dt.
+
+    Returns (signals [n, length] float32, params {"A", "f", "phi"} each
+    [n, sinusoids] float64) with A ~ U[0,1], f ~ U[0,2], phi ~ U[0,pi].
+    """
+    amp = torch.rand(n, sinusoids, generator=generator, dtype=torch.float64)
+    freq = 2.0 * torch.rand(n, sinusoids, generator=generator, dtype=torch.float64)
+    phase = math.pi * torch.rand(n, sinusoids, generator=generator, dtype=torch.float64)
+    t = torch.arange(length, dtype=torch.float64) * dt
+    s = torch.zeros(n, length, dtype=torch.float64)
+    for i in range(sinusoids):  # one sinusoid at a time keeps memory at [n, length]
+        s += amp[:, i, None] * torch.sin(freq[:, i, None] * t + phase[:, i, None])
+    return s.float(), {"A": amp, "f": freq, "phi": phase}
+
+
+def make_dataset(opts: TrackingOptions) -> tuple[torch.Tensor, torch.Tensor]:
+    """(train [train_size, length], val [val_size, length]) from ``opts.data_seed``.
+
+    Training and validation come from separate streams, so changing one size
+    leaves the other set unchanged.
+    """
+    g_train, = member_generators([opts.data_seed], "cpu", salt=TRAIN_DATA_SALT)
+    g_val, = member_generators([opts.data_seed], "cpu", salt=VAL_DATA_SALT)
+    train, _ = make_signals(opts.train_size, opts.length, g_train, opts.sinusoids, opts.dt)
+    val, _ = make_signals(opts.val_size, opts.length, g_val, opts.sinusoids, opts.dt)
+    return train, val
+
+
+def lsg_width(beta: torch.Tensor, threshold: float) -> torch.Tensor:
+    """LSG rectangular width tied to the decay: a = 2 v_thr sqrt(1 + beta^2)."""
+    return 2.0 * threshold * torch.sqrt(1.0 + beta * beta)
+
+
+class TrackingSNN(nn.Module):
+    """1 -> hidden LIF layers -> 1 non-spiking LIF, for K stacked members.
+
+    forward(x [K, W, B], state) -> (y [K, W, B], new_state): x is the signal
+    (time-major), y the readout membrane; state is a list of membranes, one
+    [K, B, n_l] per layer (hidden..., readout with n = 1).
+    """
+
+    def __init__(self, members: int, topology: list[int], gens: list[torch.Generator], cfg: SNNConfig,
+                 learnable_decay: bool = False, decay_init: float = 0.2, learn_readout_decay: bool = True):
+        super().__init__()
+        if not topology or any(int(w) < 1 for w in topology):
+            raise ValueError(f"topology must be a non-empty list of positive widths, got {topology}")
+        if cfg.ticks != 1:
+            raise ValueError("tracking runs 1 tick per sample (Table 1)")
+        self.members = members
+        self.topology = [int(w) for w in topology]
+        self.cfg = cfg
+        sizes = [1, *self.topology]
+        self.hidden = nn.ModuleList(StackedLinear(members, a, b, gens) for a, b in zip(sizes[:-1], sizes[1:]))
+        self.readout = StackedLinear(members, sizes[-1], 1, gens)
+        self.decay_logit = None
+        if learnable_decay:
+            if cfg.surrogate != "rectangular":
+                raise ValueError("LSG ties the width of the rectangular surrogate; set snn.surrogate=rectangular")
+            n = len(self.topology) + int(learn_readout_decay)
+            # [K, n]: beta = sigmoid(b), one per LIF layer and member.
+            self.decay_logit = nn.Parameter(torch.full((members, n), math.log(decay_init / (1 - decay_init))))
+
+    def n_params(self) -> int:
+        """Weights and biases (+ the learnable decays), per member."""
+        return sum(p[0].numel() for p in self.parameters())
+
+    def decays(self) -> torch.Tensor | None:
+        """LSG: beta [K, n_learnable] in (0, 1); None for SG."""
+        return None if self.decay_logit is None else torch.sigmoid(self.decay_logit)
+
+    def lifs(self) -> list[LIF]:
+        """One LIF per layer (hidden..., readout) with this forward's decay and width.
+
+        For LSG the decay and width are [K, 1, 1] tensors computed from the
+        current parameters, so they broadcast over [K, B, n] like a float.
+        """
+        n_hidden = len(self.topology)
+        readout = LIF(self.cfg, spiking=False)
+        if self.decay_logit is None:
+            return [LIF(self.cfg, spiking=True)] * n_hidden + [readout]
+        beta = torch.sigmoid(self.decay_logit)[:, :, None, None]  # [K, n, 1, 1]
+        lifs = [LIF(dataclasses.replace(self.cfg, decay=beta[:, i], width=lsg_width(beta[:, i], self.cfg.threshold)),
+                    spiking=True) for i in range(n_hidden)]
+        if beta.shape[1] > n_hidden:
+            readout = LIF(dataclasses.replace(self.cfg, decay=beta[:, n_hidden]), spiking=False)
+        return lifs + [readout]
+
+    def initial_state(self, batch: int, device) -> list[torch.Tensor]:
+        """Zero membranes [K, batch, n_l] for every layer, readout last."""
+        return [torch.zeros(self.members, batch, n, device=device) for n in [*self.topology, 1]]
+
+    def forward(self, x: torch.Tensor, state: list[torch.Tensor]) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        k, w, b = x.shape
+        z = x.reshape(k, w * b, 1)  # [K, W*B, 1]: time-major rows
+        new_state = []
+        for layer, lif, v in zip([*self.hidden, self.readout], self.lifs(), state):
+            current = layer(z).view(k, w, b, -1)  # every time step in one matmul
+            outs = []
+            # unbind, not current[:, t]: the backward of W slices would build W
+            # full-size zero tensors (quadratic in the window).
+            for c in current.unbind(1):
+                o, v = lif(c, v)
+                outs.append(o)
+            new_state.append(v)
+            z = torch.stack(outs, dim=1).view(k, w * b, -1)
+        return z.view(k, w, b), new_state
+
+
+def build_tracking_model(spec: RunSpec, opts: TrackingOptions) -> TrackingSNN:
+    """The TrackingSNN of ``spec.net`` (sg | lsg) for the members of ``spec``."""
+    if spec.net not in NETS:
+        raise ValueError(f"unknown tracking net '{spec.net}'; allowed: {', '.join(NETS)}")
+    gens = member_generators(spec.seeds, "cpu", salt=INIT_SALT)
+    return TrackingSNN(len(spec.seeds), spec.topology, gens, spec.snn, learnable_decay=spec.net == "lsg",
+                       decay_init=opts.decay_init, learn_readout_decay=opts.learn_readout_decay)
+
+
+def member_mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """pred, target: [K, W, B] -> per-member mean squared error [K]."""
+    return (pred - target).pow(2).flatten(1).mean(1)
+
+
+def train_epoch(model: TrackingSNN, opt: MemberAdam, train: torch.Tensor, perms: torch.Tensor,
+                opts: TrackingOptions, active: torch.Tensor) -> torch.Tensor:
+    """One pass over the training set. Returns the mean training MSE [K].
+
+    train: [N, T]; perms: [K, N] member k's order of the signals; active: [K]
+    bool, updated in place (a member with a non-finite loss stops learning).
+    """
+    n, length = train.shape
+    window = opts.window or length
+    total = torch.zeros(model.members, device=train.device)
+    steps = 0
+    for start in range(0, n, opts.batch_size):
+        idx = perms[:, start:start + opts.batch_size]  # [K, B]
+        x = train[idx].transpose(1, 2)  # [K, T, B]
+        state = model.initial_state(idx.shape[1], train.device)
+        for t0 in range(0, length, window):
+            chunk = x[:, t0:t0 + window]
+            pred, state = model(chunk, state)
+            loss = member_mse(pred, chunk)  # [K]
+            finite = torch.isfinite(loss)
+            active &= finite
+            opt.zero_grad()
+            # Members are independent, so the sum gives each its own gradient;
+            # masking keeps a diverged member's NaN out of the graph's sum.
+            torch.where(active, loss, torch.zeros_like(loss)).sum().backward()
+            opt.step(active)
+            state = [v.detach() for v in state]
+            total += torch.where(finite, loss.detach(), torch.full_like(loss, math.nan))
+            steps += 1
+    return total / steps
+
+
+@torch.no_grad()
+def validate(model: TrackingSNN, val: torch.Tensor, opts: TrackingOptions) -> torch.Tensor:
+    """Mean validation MSE over every signal and sample, per member [K]. val: [N, T]."""
+    n, length = val.shape
+    total = torch.zeros(model.members, device=val.device)
+    for start in range(0, n, opts.eval_batch):
+        x = val[start:start + opts.eval_batch].T.expand(model.members, -1, -1)  # [K, T, B]
+        state = model.initial_state(x.shape[2], val.device)
+        for t0 in range(0, length, opts.eval_window):
+            chunk = x[:, t0:t0 + opts.eval_window]
+            pred, state = model(chunk, state)
+            total += (pred - chunk).pow(2).sum((1, 2))
+    return total / (n * length)
+
+
+def run_tracking(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -> list[dict]:
+    """Train and validate every seed of ``spec`` (task "tracking", net sg | lsg).
+
+    Returns one result record per seed (docs/ledger.md): eval_loss = the mean
+    validation MSE after the last epoch, curve {epoch, train_loss, val_loss}.
+    ``on_update(epoch, row)`` is called after each epoch with per-member
+    lists (``row[key][k]``); it may raise to stop the job.
+    """
+    opts = TrackingOptions.from_dict(spec.task_options)
+    if opts.epochs < 1:
+        raise ValueError(f"epochs must be >= 1, got {opts.epochs}")
+    device = torch.device(spec.device)
+    k = len(spec.seeds)
+    train, val = (d.to(device) for d in make_dataset(opts))
+    model = build_tracking_model(spec, opts).to(device)
+    opt = MemberAdam(list(model.parameters()), torch.full((k,), opts.learning_rate, device=device))
+    batch_gens = member_generators(spec.seeds, "cpu", salt=BATCH_SALT)
+    active = torch.ones(k, dtype=torch.bool, device=device)
+    reasons: list[str | None] = [None] * k
+    curve: dict[str, list] = {"epoch": [], "train_loss": [], "val_loss": []}
+    train_seconds = eval_seconds = 0.0
+
+    for epoch in range(1, opts.epochs + 1):
+        t0 = time.perf_counter()
+        perms = torch.stack([torch.randperm(opts.train_size, generator=g) for g in batch_gens]).to(device)
+        was_active = active.clone()
+        train_loss = train_epoch(model, opt, train, perms, opts, active)
+        _sync(device)
+        t1 = time.perf_counter()
+        val_loss = validate(model, val, opts)
+        _sync(device)
+        train_seconds += t1 - t0
+        eval_seconds += time.perf_counter() - t1
+        bad_val = ~torch.isfinite(val_loss) & active
+        active &= ~bad_val
+        for m in range(k):
+            if was_active[m] and not active[m]:
+                reasons[m] = f"non-finite {'validation' if bad_val[m] else 'training'} loss in epoch {epoch}"
+        row = {"epoch": [epoch] * k, "train_loss": _floats(train_loss), "val_loss": _floats(val_loss)}
+        for key in curve:
+            curve[key].append(row[key])
+        if on_update is not None:
+            on_update(epoch, row)
+        if not bool(active.any()):
+            break
+
+    if spec.checkpoint:
+        torch.save({"spec": spec.to_dict(), "model": model.state_dict()}, spec.checkpoint)
+
+    final_val = curve["val_loss"][-1]
+    decays = model.decays()
+    n_params = model.n_params()
+    records = []
+    for m, seed in enumerate(spec.seeds):
+        ok = bool(active[m])
+        metrics: dict[str, Any] = {"members": k, "epochs_done": len(curve["epoch"])}
+        if decays is not None:
+            metrics.update({f"decay_{i}": float(b) for i, b in enumerate(decays[m].tolist())})
+        records.append({
+            "seed": seed,
+            "status": "ok" if ok else "diverged",
+            "reason": None if ok else reasons[m],
+            "eval_return": None,
+            "eval_loss": _finite_or_none(final_val[m]) if ok else None,
+            "train_seconds": train_seconds,
+            "eval_seconds": eval_seconds,
+            "n_params": n_params,
+            "device": str(device),
+            "metrics": metrics,
+            "curve": {key: [r[m] for r in rows] for key, rows in curve.items()},
+        })
+    return records
+
+
+def _floats(x: torch.Tensor) -> list[float | None]:
+    """[K] tensor -> JSON-safe list (non-finite as None)."""
+    return [_finite_or_none(v) for v in x.tolist()]

@@ -1,0 +1,202 @@
+"""The tracking task (runners/tracking.py): dataset, SG/LSG networks, trainer."""
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from runners import run_group
+from runners import tracking
+from runners.envs.base import member_generators
+from runners.networks import LIF
+from runners.spec import RunSpec, SNNConfig
+from runners.tracking import (TrackingOptions, TrackingSNN, build_tracking_model, lsg_width, make_dataset,
+                              make_signals, run_tracking)
+
+torch.set_num_threads(1)
+
+RECORD_KEYS = {"seed", "status", "reason", "eval_return", "eval_loss", "train_seconds", "eval_seconds",
+               "n_params", "device", "metrics", "curve"}
+TINY = {"train_size": 32, "val_size": 16, "length": 60, "batch_size": 8, "epochs": 3}
+
+
+def tiny_spec(net="sg", seeds=(0,), topology=(8,), **opts) -> dict:
+    return {"task": "tracking", "net": net, "topology": list(topology), "seeds": list(seeds),
+            "task_options": {**TINY, **opts}}
+
+
+def model(net="sg", seeds=(0,), topology=(8,)) -> TrackingSNN:
+    return build_tracking_model(RunSpec.from_dict(tiny_spec(net, seeds, topology)), TrackingOptions())
+
+
+# --- dataset -------------------------------------------------------------------
+
+def test_signals_shape_ranges_and_formula():
+    g, = member_generators([0], "cpu", salt=5)
+    s, p = make_signals(40, 2000, g)
+    assert s.shape == (40, 2000) and s.dtype == torch.float32
+    assert all(p[k].shape == (40, 16) for k in ("A", "f", "phi"))
+    assert 0 <= p["A"].min() and p["A"].max() <= 1
+    assert 0 <= p["f"].min() and p["f"].max() <= 2 and p["f"].max() > 1.5  # the whole [0, 2] is used
+    assert 0 <= p["phi"].min() and p["phi"].max() <= math.pi
+    # Signal 3 at sample k = 1234 (t = 12.34 s), summed by hand.
+    t = 1234 * 0.01
+    want = sum(p["A"][3, i] * math.sin(p["f"][3, i] * t + p["phi"][3, i]) for i in range(16))
+    assert s[3, 1234].item() == pytest.approx(float(want), abs=1e-5)
+
+
+def test_dataset_default_sizes_and_seeding():
+    train, val = make_dataset(TrackingOptions())
+    assert train.shape == (512, 2000) and val.shape == (512, 2000)
+    assert not torch.equal(train, val)
+    again, _ = make_dataset(TrackingOptions())
+    assert torch.equal(train, again)
+    other, _ = make_dataset(TrackingOptions(data_seed=1))
+    assert not torch.allclose(train, other)
+    # Resizing the training set leaves the validation set as it was.
+    _, val_small_train = make_dataset(TrackingOptions(train_size=8))
+    assert torch.equal(val, val_small_train)
+
+
+def test_unknown_option_raises():
+    with pytest.raises(KeyError, match="epoch"):
+        TrackingOptions.from_dict({"epoch": 3})
+
+
+# --- networks ------------------------------------------------------------------
+
+def test_n_params_counts_weights_biases_and_decays():
+    # [8]: 1x8 + 8 (hidden) + 8x1 + 1 (readout) = 25; LSG adds one decay per layer (hidden + readout).
+    assert model("sg").n_params() == 25
+    assert model("lsg").n_params() == 27
+    assert model("lsg", topology=(4, 4)).n_params() == (4 + 4) + (16 + 4) + (4 + 1) + 3
+
+
+def test_layer_major_equals_stepping_through_time():
+    """The layer-major forward is the same arithmetic as stepping the whole network per sample."""
+    m = model("lsg", seeds=(0, 1), topology=(6, 5))
+    x = torch.randn(2, 30, 4)  # [K, W, B]
+    y, state = m(x, m.initial_state(4, "cpu"))
+    lifs = m.lifs()
+    vs = m.initial_state(4, "cpu")
+    ref = []
+    for t in range(30):
+        z = x[:, t, :, None]
+        for i, layer in enumerate([*m.hidden, m.readout]):
+            z, vs[i] = lifs[i](layer(z), vs[i])
+        ref.append(z[..., 0])
+    torch.testing.assert_close(y, torch.stack(ref, 1), rtol=1e-6, atol=1e-6)
+    for a, b in zip(state, vs):
+        torch.testing.assert_close(a, b, rtol=1e-6, atol=1e-6)
+
+
+def test_windows_carry_state():
+    """Two windows with the state carried give the whole-signal forward (truncated BPTT's forward)."""
+    m = model("sg", topology=(8, 8))
+    x = torch.randn(1, 50, 3)
+    whole, _ = m(x, m.initial_state(3, "cpu"))
+    first, state = m(x[:, :20], m.initial_state(3, "cpu"))
+    second, _ = m(x[:, 20:], state)
+    torch.testing.assert_close(torch.cat([first, second], 1), whole)
+
+
+def test_sg_uses_the_fixed_surrogate_of_spec_snn():
+    lifs = model("sg", topology=(4, 4)).lifs()
+    assert [lif.spiking for lif in lifs] == [True, True, False]
+    assert all(lif.cfg.decay == 0.2 and lif.cfg.width == 0.5 for lif in lifs)
+
+
+def test_lsg_decay_in_unit_interval_gets_gradient_and_width_follows():
+    m = model("lsg", seeds=(0, 1), topology=(8, 8))
+    beta = m.decays()
+    assert beta.shape == (2, 3)
+    torch.testing.assert_close(beta, torch.full((2, 3), 0.2))
+    x = 2 * torch.randn(2, 40, 4)
+    y, _ = m(x, m.initial_state(4, "cpu"))
+    ((y - x) ** 2).mean().backward()
+    g = m.decay_logit.grad
+    assert g is not None and torch.isfinite(g).all() and (g.abs() > 0).all()
+
+    with torch.no_grad():
+        m.decay_logit.copy_(torch.tensor([[-30.0, 0.0, 3.0], [1.0, -1.0, 8.0]]))
+    beta = m.decays()
+    assert ((beta > 0) & (beta < 1)).all()
+    lifs = m.lifs()
+    for i in range(2):  # hidden layers: decay and tied width, per member
+        assert lifs[i].cfg.decay.shape == (2, 1, 1)
+        torch.testing.assert_close(lifs[i].cfg.decay.flatten(), beta[:, i])
+        torch.testing.assert_close(lifs[i].cfg.width.flatten(), 2 * 0.5 * torch.sqrt(1 + beta[:, i] ** 2))
+    torch.testing.assert_close(lifs[2].cfg.decay.flatten(), beta[:, 2])
+    assert lsg_width(torch.tensor(0.2), 0.5).item() == pytest.approx(math.sqrt(1.04))
+
+
+def test_lsg_readout_decay_can_stay_fixed():
+    spec = RunSpec.from_dict(tiny_spec("lsg", learn_readout_decay=False))
+    m = build_tracking_model(spec, TrackingOptions.from_dict(spec.task_options))
+    assert m.decays().shape == (1, 1)
+    assert m.lifs()[-1].cfg.decay == 0.2
+
+
+def test_lsg_needs_the_rectangular_surrogate():
+    with pytest.raises(ValueError, match="rectangular"):
+        TrackingSNN(1, [4], member_generators([0], "cpu", 2), SNNConfig(surrogate="sigmoid"), learnable_decay=True)
+
+
+# --- trainer -------------------------------------------------------------------
+
+def test_record_shape_and_on_update():
+    rows = []
+    recs = run_group(tiny_spec("lsg", seeds=(0, 1)), on_update=lambda e, row: rows.append((e, row)))
+    assert [e for e, _ in rows] == [1, 2, 3]
+    assert all(len(row["val_loss"]) == 2 and row["epoch"] == [e, e] for e, row in rows)
+    for k, r in enumerate(recs):
+        assert set(r) == RECORD_KEYS
+        assert r["status"] == "ok" and r["reason"] is None and r["eval_return"] is None
+        assert r["eval_loss"] == r["curve"]["val_loss"][-1] == rows[-1][1]["val_loss"][k]
+        assert set(r["curve"]) == {"epoch", "train_loss", "val_loss"} and r["curve"]["epoch"] == [1, 2, 3]
+        assert r["n_params"] == 27 and r["device"] == "cpu" and r["train_seconds"] > 0
+        assert 0 < r["metrics"]["decay_0"] < 1
+
+
+@pytest.mark.parametrize("net", ["sg", "lsg"])
+def test_tiny_network_learns(net):
+    curve = run_tracking(RunSpec.from_dict(tiny_spec(net, topology=(16,), epochs=4, learning_rate=1e-2)))[0]["curve"]
+    assert curve["val_loss"][-1] < 0.7 * curve["val_loss"][0]
+
+
+@pytest.mark.parametrize("window", [0, 25])
+def test_member_of_a_group_equals_a_single_run(window):
+    pair = run_tracking(RunSpec.from_dict(tiny_spec("lsg", seeds=(3, 5), window=window)))
+    alone = run_tracking(RunSpec.from_dict(tiny_spec("lsg", seeds=(5,), window=window)))
+    assert pair[1]["curve"]["val_loss"] == pytest.approx(alone[0]["curve"]["val_loss"], rel=1e-6)
+    assert pair[1]["curve"]["train_loss"] == pytest.approx(alone[0]["curve"]["train_loss"], rel=1e-6)
+    assert pair[0]["curve"]["val_loss"] != pytest.approx(pair[1]["curve"]["val_loss"], rel=1e-6)
+
+
+def test_truncated_window_takes_more_steps():
+    whole = run_tracking(RunSpec.from_dict(tiny_spec(learning_rate=1e-2)))[0]["curve"]["val_loss"]
+    windowed = run_tracking(RunSpec.from_dict(tiny_spec(learning_rate=1e-2, window=20)))[0]["curve"]["val_loss"]
+    assert windowed != pytest.approx(whole)
+
+
+def test_diverged_member_is_isolated(monkeypatch):
+    """A member whose loss turns non-finite is marked diverged; the other trains on unaffected."""
+    mse = tracking.member_mse
+
+    def poisoned(pred, target):
+        loss = mse(pred, target)
+        if torch.is_grad_enabled():  # training only: member 0's second minibatch
+            poisoned.calls += 1
+            if poisoned.calls == 2:
+                return loss * torch.tensor([math.nan, 1.0])
+        return loss
+
+    poisoned.calls = 0
+    monkeypatch.setattr(tracking, "member_mse", poisoned)
+    bad, good = run_tracking(RunSpec.from_dict(tiny_spec(seeds=(0, 1))))
+    monkeypatch.setattr(tracking, "member_mse", mse)
+    alone = run_tracking(RunSpec.from_dict(tiny_spec(seeds=(1,))))[0]
+    assert bad["status"] == "diverged" and "training loss in epoch 1" in bad["reason"] and bad["eval_loss"] is None
+    assert good["status"] == "ok"
+    assert good["curve"]["val_loss"] == pytest.approx(alone["curve"]["val_loss"], rel=1e-6)
