@@ -217,13 +217,16 @@ def _task_section(b: _Builder, sweep: Sweep, task: str):
     if not depth.empty:
         b.table(depth.drop(columns=["task"]), f"{task}_depth_test",
                 f"{title}: test of 'SNNs do best with 1 layer, ANNs with more'",
-                digits={"widths": 0, "p": 4})
-        b.para("Depth test: per net, effect = mean over widths of median(2 and 4 layers) - "
-               "median(1 layer), in better-is-positive units; p from a one-sided permutation "
-               f"test ({PERMUTATIONS} permutations, seed {SEED}) that shuffles the 1-layer / "
-               "deeper labels within each width, against the direction the paper claims for "
-               "that net. The `claim` row is the intersection-union test of both directions "
-               "(p = the larger p).")
+                digits={"strata": 0, "p": 4})
+        b.para("Depth test: per net, effect = mean over strata of median(2 and 4 layers) - "
+               "median(1 layer), in better-is-positive units, with strata of equal width "
+               "(`width`: deeper nets also have more parameters) or of matched parameter count "
+               "(`params`, half-decade bins: the 1-layer nets are wider; the paper's Fig. 5 "
+               "reading). p: one-sided permutation test "
+               f"({PERMUTATIONS} permutations, seed {SEED}) that shuffles the 1-layer / "
+               "deeper labels within each stratum, against the direction the paper claims for "
+               f"that net; its floor is 1/{PERMUTATIONS + 1}. The `claim` row is the "
+               "intersection-union test of both directions (p = the larger p).")
 
 
 def _runtime(b: _Builder, sweep: Sweep):

@@ -11,6 +11,7 @@ negated loss (:func:`oriented` does this for a task).
 """
 from __future__ import annotations
 
+import zlib
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -312,13 +313,24 @@ EXPECTED_DEPTH = {"ann": "deeper"}
 popsan, sg, lsg) does best with one layer."""
 
 
-def depth_strata(runs: pd.DataFrame, task: str, net: str) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Per width run at 1 layer and deeper: ``(shallow: [n], deep: [m])``
-    larger-is-better scores of ``net`` on ``task`` (input of
-    :func:`depth_permutation_test`)."""
+def depth_strata(runs: pd.DataFrame, task: str, net: str, by: str = "width",
+                 per_decade: int = 2) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Strata for :func:`depth_permutation_test`: ``[(shallow: [n], deep: [m])]``,
+    the larger-is-better scores of ``net`` on ``task`` at 1 layer and at 2 or
+    more, per width (``by="width"``: same neurons per layer, so deeper nets
+    also have more parameters) or per parameter bin (``by="params"``,
+    :func:`parameter_bins`: same budget, so the 1-layer nets are wider; the
+    comparison of the paper's Fig. 5). Strata missing either side are dropped."""
     ok = scored(runs[(runs["task"] == task) & (runs["net"] == net)])
+    if by == "width":
+        key = ok["width"]
+    elif by == "params":
+        ok = ok[np.isfinite(ok["n_params"].astype(float)) & (ok["n_params"] > 0)]
+        key = pd.Series(parameter_bins(ok["n_params"].to_numpy(), per_decade), index=ok.index)
+    else:
+        raise ValueError(f"by must be 'width' or 'params', not {by!r}")
     strata = []
-    for _, g in ok.groupby("width", sort=True):
+    for _, g in ok.groupby(key, sort=True):
         s = oriented(g.loc[g["layers"] == 1, "score"].to_numpy(float), task)
         d = oriented(g.loc[g["layers"] > 1, "score"].to_numpy(float), task)
         if len(s) and len(d):
@@ -326,31 +338,39 @@ def depth_strata(runs: pd.DataFrame, task: str, net: str) -> list[tuple[np.ndarr
     return strata
 
 
-def depth_claim_test(runs: pd.DataFrame, permutations: int = 10000, seed: int = 0) -> pd.DataFrame:
+def depth_claim_test(runs: pd.DataFrame, permutations: int = 10000, seed: int = 0,
+                     by: Sequence[str] = ("width", "params")) -> pd.DataFrame:
     """Test "SNNs do best with 1 layer, ANNs with more" per task.
 
-    Per (task, net): :func:`depth_permutation_test` of the depth effect
-    (mean over widths of median(2 and 4 layers) - median(1 layer), in
+    Per (task, matching, net): :func:`depth_permutation_test` of the depth
+    effect (mean over strata of median(2 and 4 layers) - median(1 layer), in
     larger-is-better units) against the one-sided alternative the paper
-    claims for that net (:data:`EXPECTED_DEPTH`). Then per task holding both
-    ``ann`` and a spiking ``snn``, a row ``net = "claim"`` whose p-value is the
-    larger of the two: an intersection-union test, valid at level alpha for the
-    joint claim without a multiplicity correction. Columns: ``task, net,
-    alternative, widths, effect, p``.
+    claims for that net (:data:`EXPECTED_DEPTH`), with strata of equal width
+    or of matched parameter count (:func:`depth_strata`). Then, where a task
+    has both ``ann`` and ``snn``, a row ``net = "claim"`` whose p-value is the
+    larger of the two: an intersection-union test, valid at level alpha for
+    the joint claim without a multiplicity correction. Each test's seed is
+    ``seed`` plus a hash of (task, matching, net), so a task's p-values do not
+    depend on which other tasks the table holds. Columns: ``task, matched,
+    net, alternative, strata, effect, p``.
     """
     rows = []
-    for t_i, task in enumerate(sorted(runs["task"].dropna().unique())):
-        per_net = {}
-        for n_i, net in enumerate(sorted(runs.loc[runs["task"] == task, "net"].dropna().unique())):
-            strata = depth_strata(runs, task, net)
-            if not strata:
-                continue
-            alt = EXPECTED_DEPTH.get(net, "shallower")
-            effect, p = depth_permutation_test(strata, alt, permutations, seed + 100 * t_i + n_i)
-            per_net[net] = p
-            rows.append(dict(task=task, net=net, alternative=alt, widths=len(strata),
-                             effect=effect, p=p))
-        if "ann" in per_net and "snn" in per_net:
-            rows.append(dict(task=task, net="claim", alternative="snn shallower and ann deeper",
-                             widths=np.nan, effect=np.nan, p=max(per_net["ann"], per_net["snn"])))
-    return pd.DataFrame(rows, columns=["task", "net", "alternative", "widths", "effect", "p"])
+    for task in sorted(runs["task"].dropna().unique()):
+        for matched in by:
+            per_net = {}
+            for net in sorted(runs.loc[runs["task"] == task, "net"].dropna().unique()):
+                strata = depth_strata(runs, task, net, matched)
+                if not strata:
+                    continue
+                alt = EXPECTED_DEPTH.get(net, "shallower")
+                effect, p = depth_permutation_test(
+                    strata, alt, permutations, seed + zlib.crc32(f"{task}/{matched}/{net}".encode()))
+                per_net[net] = p
+                rows.append(dict(task=task, matched=matched, net=net, alternative=alt,
+                                 strata=len(strata), effect=effect, p=p))
+            if "ann" in per_net and "snn" in per_net:
+                rows.append(dict(task=task, matched=matched, net="claim",
+                                 alternative="snn shallower and ann deeper", strata=np.nan,
+                                 effect=np.nan, p=max(per_net["ann"], per_net["snn"])))
+    return pd.DataFrame(rows, columns=["task", "matched", "net", "alternative", "strata",
+                                       "effect", "p"])

@@ -127,10 +127,39 @@ def test_tables_on_synthetic_ledger(tmp_path):
     assert matched["bin"].iloc[-1] == "all (mean)"
     assert ((matched["poi"] >= 0) & (matched["poi"] <= 1)).all()
 
-    depth = stats.depth_claim_test(runs, permutations=999, seed=0).set_index("net")
+    table = stats.depth_claim_test(runs, permutations=999, seed=0)
+    assert set(table["matched"]) == {"width"}  # no parameter bin holds both depths here
+    depth = table[table["matched"] == "width"].set_index("net")
     assert depth.loc["ann", "alternative"] == "deeper" and depth.loc["ann", "effect"] == 30.0
     assert depth.loc["snn", "alternative"] == "shallower" and depth.loc["snn", "effect"] == -30.0
     assert depth.loc["claim", "p"] == max(depth.loc["ann", "p"], depth.loc["snn", "p"]) < 0.01
+    assert depth.loc["ann", "strata"] == 2
+    # the same task alone gives the same p-values (seeds do not depend on other tasks)
+    write_ledger(tmp_path / "both", synthetic_grid() + synthetic_grid("ant"))
+    both = stats.depth_claim_test(load(tmp_path / "both").runs, permutations=999, seed=0)
+    assert both[both["task"] == "cartpole"].reset_index(drop=True).equals(table)
+
+
+def test_depth_strata_by_params(tmp_path):
+    from analysis.load import load
+
+    write_ledger(tmp_path, synthetic_grid())
+    runs = load(tmp_path).runs
+    # n_params: [8]*1 59, [8]*2 131, [8]*4 275, [64]*1 451, [64]*2 4611, [64]*4 12931
+    # half-decade bins: 59 -> 3; 131, 275 -> 4; 451 -> 5; ... so no bin holds 1 layer and deeper
+    assert stats.depth_strata(runs, "cartpole", "ann", by="params") == []
+    strata = stats.depth_strata(runs, "cartpole", "ann", by="width")
+    assert [len(s) + len(d) for s, d in strata] == [15, 15]
+    with pytest.raises(ValueError):
+        stats.depth_strata(runs, "cartpole", "ann", by="depth")
+    # [64]*1 (451 parameters) and [16]*2 (387) share the [316, 1000) bin
+    write_ledger(tmp_path / "m", synthetic_grid(topologies=([64], [16, 16])))
+    runs = load(tmp_path / "m").runs
+    (shallow, deep), = stats.depth_strata(runs, "cartpole", "snn", by="params")
+    np.testing.assert_array_equal(shallow, base_score("snn", [64]) + OFFSETS)
+    np.testing.assert_array_equal(deep, base_score("snn", [16, 16]) + OFFSETS)
+    table = stats.depth_claim_test(runs, permutations=999, by=["params"]).set_index("net")
+    assert table.loc["snn", "effect"] == base_score("snn", [16, 16]) - base_score("snn", [64])
 
 
 def test_loss_task_is_oriented(tmp_path):
@@ -139,7 +168,7 @@ def test_loss_task_is_oriented(tmp_path):
     write_ledger(tmp_path, synthetic_grid("tracking", nets=("sg", "lsg")))
     runs = load(tmp_path).runs
     # sg/lsg use the same "spiking" synthetic bases, so 1 layer has the lowest loss
-    depth = stats.depth_claim_test(runs, permutations=999).set_index("net")
+    depth = stats.depth_claim_test(runs, permutations=999, by=["width"]).set_index("net")
     assert (depth["alternative"] == "shallower").all() and (depth["effect"] < 0).all()
     assert (depth["p"] < 0.01).all()
     poi = stats.improvement_same_topology(runs, "tracking", "lsg", "sg", reps=50)
