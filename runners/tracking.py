@@ -69,11 +69,11 @@ class TrackingOptions:
 
     data_seed: int = 0
     """Seed of the dataset; the same for every member and job."""
-    train_size: int = 512
+    train_signals: int = 512
     """Training signals (Table 1: 512)."""
-    val_size: int = 512
+    val_signals: int = 512
     """Validation signals (Table 1: 512)."""
-    length: int = 2000
+    samples: int = 2000
     """Samples per signal (Table 1: 2000 = 20 s at dt 0.01)."""
     dt: float = 0.01
     """Sample spacing in seconds: t = k * dt."""
@@ -127,15 +127,15 @@ def make_signals(n: int, length: int, generator: torch.Generator, sinusoids: int
 
 
 def make_dataset(opts: TrackingOptions) -> tuple[torch.Tensor, torch.Tensor]:
-    """(train [train_size, length], val [val_size, length]) from ``opts.data_seed``.
+    """(train [train_signals, samples], val [val_signals, samples]) from ``opts.data_seed``.
 
     Training and validation come from separate streams, so changing one size
     leaves the other set unchanged.
     """
     g_train, = member_generators([opts.data_seed], "cpu", salt=TRAIN_DATA_SALT)
     g_val, = member_generators([opts.data_seed], "cpu", salt=VAL_DATA_SALT)
-    train, _ = make_signals(opts.train_size, opts.length, g_train, opts.sinusoids, opts.dt)
-    val, _ = make_signals(opts.val_size, opts.length, g_val, opts.sinusoids, opts.dt)
+    train, _ = make_signals(opts.train_signals, opts.samples, g_train, opts.sinusoids, opts.dt)
+    val, _ = make_signals(opts.val_signals, opts.samples, g_val, opts.sinusoids, opts.dt)
     return train, val
 
 
@@ -304,7 +304,7 @@ def run_tracking(spec: RunSpec, on_update: Callable[[int, dict], None] | None = 
 
     for epoch in range(1, opts.epochs + 1):
         t0 = time.perf_counter()
-        perms = torch.stack([torch.randperm(opts.train_size, generator=g) for g in batch_gens]).to(device)
+        perms = torch.stack([torch.randperm(opts.train_signals, generator=g) for g in batch_gens]).to(device)
         was_active = active.clone()
         train_loss = train_epoch(model, opt, train, perms, opts, active)
         _sync(device)

@@ -18,7 +18,7 @@ torch.set_num_threads(1)
 
 RECORD_KEYS = {"seed", "status", "reason", "eval_return", "eval_loss", "train_seconds", "eval_seconds",
                "n_params", "device", "metrics", "curve"}
-TINY = {"train_size": 32, "val_size": 16, "length": 60, "batch_size": 8, "epochs": 3}
+TINY = {"train_signals": 32, "val_signals": 16, "samples": 60, "batch_size": 8, "epochs": 3}
 
 
 def tiny_spec(net="sg", seeds=(0,), topology=(8,), **opts) -> dict:
@@ -55,7 +55,7 @@ def test_dataset_default_sizes_and_seeding():
     other, _ = make_dataset(TrackingOptions(data_seed=1))
     assert not torch.allclose(train, other)
     # Resizing the training set leaves the validation set as it was.
-    _, val_small_train = make_dataset(TrackingOptions(train_size=8))
+    _, val_small_train = make_dataset(TrackingOptions(train_signals=8))
     assert torch.equal(val, val_small_train)
 
 
@@ -200,3 +200,16 @@ def test_diverged_member_is_isolated(monkeypatch):
     assert bad["status"] == "diverged" and "training loss in epoch 1" in bad["reason"] and bad["eval_loss"] is None
     assert good["status"] == "ok"
     assert good["curve"]["val_loss"] == pytest.approx(alone["curve"]["val_loss"], rel=1e-6)
+
+
+def test_tracking_grid_job_runs_end_to_end():
+    """The sweep's tracking_grid composes into job specs this runner accepts."""
+    from sweep.config import load
+    from sweep.expand import expand
+
+    cfg = load(["+experiment=tracking_grid", "seeds=2", "seeds_per_job=2", "task.options.train_signals=16",
+                "task.options.val_signals=8", "task.options.samples=30", "+task.options.epochs=1"])
+    TrackingOptions.from_dict(load(["+experiment=tracking_grid"]).task.options)  # the full-size options parse
+    job = next(j for j in expand(cfg) if j.net == "lsg" and j.topology == (2, 2))
+    recs = run_group(job.spec)
+    assert [r["seed"] for r in recs] == [0, 1] and all(r["status"] == "ok" for r in recs)
