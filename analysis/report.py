@@ -237,6 +237,10 @@ def _runtime(b: _Builder, sweep: Sweep):
     b.para("Seconds per run, mean and std over the runs of each architecture (all nets of a "
            "task pooled); runs of one job share its timing. The paper's numbers were measured "
            "on a GPU with Isaac Gym (Cartpole, Ant) and MuJoCo (Ant-v4).")
+    (b.out_dir / "tables" / "runtime.tex").write_text(tables.to_latex(
+        rt, caption="Runtime of the experiments (s), ours and the paper's (Table 2 layout)",
+        label="tab:runtime"))
+    b.para("All tasks in the layout of the paper's Table 2: `tables/runtime.tex`.")
     for task in rt.columns.get_level_values("task").unique():
         sub = rt[task].dropna(how="all")
         b.table(sub, f"runtime_{task}", f"{figures.task_title(task)}: runtime (s)")

@@ -96,13 +96,29 @@ def best_table(runs: pd.DataFrame) -> pd.DataFrame:
 
 
 def popsan_table(runs: pd.DataFrame, task: str = "ant_v4") -> pd.DataFrame:
-    """Paper Fig. 8's ratios: per number of layers (1, 2), our best SNN's and
-    PopSAN's best median return and the ratio, beside the paper's ratio
-    (4.4x at 1 layer, 1.8x at 2)."""
-    comp = popsan_comparison(runs, task)
+    """Paper Fig. 8's ratios: per number of layers (1, 2), the median return of
+    our best SNN over PopSAN's best at that depth (``comparison = "best at
+    depth"``, what the figure shows), beside the paper's ratio (4.4x at 1
+    layer, 1.8x at 2); then the same ratio for every topology both nets ran
+    (``"same topology"``), since the paper does not say which widths it paired.
+    Columns: ``layers, comparison, ours_arch, ours_median, popsan_arch,
+    popsan_median, ratio, paper ratio``."""
+    best = popsan_comparison(runs, task).assign(comparison="best at depth")
     paper = paper_values()["popsan_ratio"].get(task, {})
-    comp["paper ratio"] = comp["layers"].map(lambda n: paper.get(int(n), np.nan))
-    return comp
+    best["paper ratio"] = best["layers"].map(lambda n: paper.get(int(n), np.nan))
+    ok = scored(runs[runs["task"] == task])
+    med = ok.groupby(["net", "arch"])["score"].median()
+    rows = []
+    for arch in arch_order(ok):
+        if ("snn", arch) in med and ("popsan", arch) in med:
+            ours, theirs = med[("snn", arch)], med[("popsan", arch)]
+            rows.append(dict(layers=int(ok.loc[ok["arch"] == arch, "layers"].iloc[0]),
+                             comparison="same topology", ours_arch=arch, ours_median=ours,
+                             popsan_arch=arch, popsan_median=theirs,
+                             ratio=ours / theirs if theirs != 0 else np.nan))
+    cols = ["layers", "comparison", "ours_arch", "ours_median", "popsan_arch", "popsan_median",
+            "ratio", "paper ratio"]
+    return pd.concat([best, pd.DataFrame(rows)], ignore_index=True).reindex(columns=cols)
 
 
 def status_table(runs: pd.DataFrame) -> pd.DataFrame:
@@ -202,19 +218,44 @@ def _tex(s: str) -> str:
 def to_latex(df: pd.DataFrame, caption: str = "", label: str = "",
              digits: dict[str, int] | int = 2) -> str:
     """A ``table`` environment with a booktabs ``tabular`` of ``df`` (needs
-    ``\\usepackage{booktabs}``). Same ``digits`` as :func:`to_markdown`."""
-    df = _flat(df)
-    align = "".join("r" if pd.api.types.is_numeric_dtype(df[c]) else "l" for c in df.columns)
+    ``\\usepackage{booktabs}``). MultiIndex columns become grouped header
+    rows (``\\multicolumn`` and ``\\cmidrule``), as the paper's Table 2. Same
+    ``digits`` as :func:`to_markdown` (matched against the joined name)."""
+    levels = df.columns.nlevels
+    header_rows = []
+    if levels > 1:
+        n_index = df.index.nlevels if (df.index.name is not None
+                                       or isinstance(df.index, pd.MultiIndex)) else 0
+        tuples = list(df.columns)
+        for lvl in range(levels - 1):
+            cells, rules, start = [""] * n_index, [], n_index + 1
+            i = 0
+            while i < len(tuples):
+                j = i
+                while j < len(tuples) and tuples[j][:lvl + 1] == tuples[i][:lvl + 1]:
+                    j += 1
+                cells.append(rf"\multicolumn{{{j - i}}}{{c}}{{{_tex(tuples[i][lvl])}}}")
+                rules.append(rf"\cmidrule(lr){{{start + i}-{start + j - 1}}}")
+                i = j
+            header_rows.append(" & ".join(cells) + r" \\ " + " ".join(rules))
+    flat = _flat(df)
+    names = list(flat.columns)
+    if levels > 1:
+        n_index = len(names) - len(df.columns)
+        shown = names[:n_index] + [str(c[-1]) for c in df.columns]
+    else:
+        shown = names
+    align = "".join("r" if pd.api.types.is_numeric_dtype(flat[c]) else "l" for c in names)
     lines = [r"\begin{table}[ht]", r"\centering"]
     if caption:
         lines.append(rf"\caption{{{_tex(caption)}}}")
     if label:
         lines.append(rf"\label{{{label}}}")
-    lines += [rf"\begin{{tabular}}{{{align or 'l'}}}", r"\toprule",
-              " & ".join(_tex(c) for c in df.columns) + r" \\", r"\midrule"]
-    for row in df.itertuples(index=False):
+    lines += [rf"\begin{{tabular}}{{{align or 'l'}}}", r"\toprule", *header_rows,
+              " & ".join(_tex(c) for c in shown) + r" \\", r"\midrule"]
+    for row in flat.itertuples(index=False):
         lines.append(" & ".join(_tex(_cell(v, _digits(str(c), digits)))
-                                for c, v in zip(df.columns, row)) + r" \\")
+                                for c, v in zip(names, row)) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
     return "\n".join(lines) + "\n"
 

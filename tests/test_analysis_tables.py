@@ -1,0 +1,120 @@
+"""Tables: values on a synthetic ledger, the paper's columns, and rendering."""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from analysis import tables
+from analysis.load import load
+
+try:
+    from .test_analysis_ledger import OFFSETS, base_score, synthetic_grid, write_ledger
+except ImportError:
+    from test_analysis_ledger import OFFSETS, base_score, synthetic_grid, write_ledger
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    rows = synthetic_grid("cartpole") + synthetic_grid(
+        "ant_v4", nets=("snn", "popsan"), topologies=([256], [512], [512, 512]))
+    for r in rows:
+        if r["task"] == "cartpole" and r["topology"] == [8]:
+            r["train_seconds"] = 10.0 + r["seed"]  # 10..14
+    return load(write_ledger(tmp_path_factory.mktemp("t"), rows)).runs
+
+
+def test_paper_values_cite_tables():
+    pv = tables.paper_values()
+    assert pv["best"]["cartpole"] == {"ann": {"layers": 4, "score": 495.19},
+                                      "snn": {"layers": 1, "score": 489.22}}
+    assert pv["best"]["ant"]["ann"]["score"] == 6371.29 and pv["best"]["ant"]["snn"]["score"] == 5405.94
+    assert pv["popsan_ratio"]["ant_v4"] == {1: 4.4, 2: 1.8}
+    assert len(pv["runtime"]["cartpole"]) == len(pv["runtime"]["ant"]) == 31  # 30 + Total
+    assert pv["runtime"]["ant"]["Total"] == [459.96, 238.18, 313.56, 135.10]
+    text = tables.PAPER_VALUES.read_text()
+    assert "Table 2" in text and "Tables 3" in text and "Fig. 8" in text
+
+
+def test_runtime_table(runs):
+    rt = tables.runtime_table(runs)
+    assert list(rt.columns.get_level_values("task").unique()) == ["cartpole", "ant_v4"]
+    cp = rt["cartpole"]
+    assert cp.loc["[8] * 1", ("train", "mean")] == 12.0
+    # ANN and SNN pooled: 10..14 twice
+    assert cp.loc["[8] * 1", ("train", "std")] == pytest.approx(np.std([10, 11, 12, 13, 14] * 2, ddof=1))
+    assert cp.loc["[8] * 2", ("train", "mean")] == 12.0 and cp.loc["[8] * 2", ("train", "std")] == 0
+    assert cp.loc["[8] * 1", ("train", "paper mean")] == 40.85
+    assert cp.loc["[8] * 1", ("eval", "paper std")] == 3.30
+    assert cp.loc["Total", ("eval", "mean")] == 2.0 and cp.loc["Total", ("train", "paper mean")] == 47.84
+    assert list(cp.index) == ["[8] * 1", "[8] * 2", "[8] * 4", "[64] * 1", "[64] * 2",
+                              "[64] * 4", "Total"]
+    v4 = rt["ant_v4"]
+    assert v4.loc["[512] * 1", ("train", "paper mean")] == 12104.90
+    assert np.isnan(v4.loc["[256] * 1", ("train", "paper mean")])
+
+
+def test_best_table(runs):
+    best = tables.best_table(runs).set_index(["task", "net"])
+    ann = best.loc[("cartpole", "ann")]
+    assert ann["arch"] == "[64] * 4" and ann["layers"] == 4
+    assert ann["median"] == base_score("ann", [64] * 4) + 2 and ann["q1"] == ann["median"] - 1
+    assert (ann["paper layers"], ann["paper score"]) == (4, 495.19)
+    snn = best.loc[("cartpole", "snn")]
+    assert snn["arch"] == "[64] * 1" and (snn["paper layers"], snn["paper score"]) == (1, 489.22)
+    assert np.isnan(best.loc[("ant_v4", "snn"), "paper score"])
+
+
+def test_popsan_table(runs):
+    t = tables.popsan_table(runs)
+    best = t[t["comparison"] == "best at depth"].set_index("layers")
+    assert best.loc[1, "ours_arch"] == "[512] * 1" and best.loc[2, "ours_arch"] == "[512] * 2"
+    assert best.loc[1, "ratio"] == np.median(base_score("snn", [512]) + OFFSETS) / \
+        np.median(base_score("popsan", [512]) + OFFSETS)
+    assert list(best["paper ratio"]) == [4.4, 1.8]
+    same = t[t["comparison"] == "same topology"]
+    assert list(same["ours_arch"]) == ["[256] * 1", "[512] * 1", "[512] * 2"]
+    assert same["paper ratio"].isna().all()
+
+
+def test_status_and_problems(tmp_path):
+    rows = synthetic_grid(topologies=([8],))
+    rows[0].update(status="diverged", score=None, reason="non-finite loss")
+    rows[1].update(status="failed", score=None, reason="2 attempts failed")
+    rows[2].update(status="pending", score=None)
+    runs = load(write_ledger(tmp_path, rows, job_errors={
+        "cartpole/ann/[8]": "Traceback\n  ...\nValueError: bad"})).runs
+    st = tables.status_table(runs).set_index("net")
+    assert st.loc["ann", ["ok", "diverged", "failed", "pending", "total"]].tolist() == [2, 1, 1, 1, 5]
+    prob = tables.problems_table(runs)
+    assert prob[["status", "reason"]].values.tolist() == [["diverged", "non-finite loss"],
+                                                           ["failed", "2 attempts failed"]]
+    assert set(prob["job_error"]) == {"ValueError: bad"}
+
+
+def test_markdown_exact():
+    df = pd.DataFrame({"net": ["ann", "a|b"], "n": [20, 3], "median": [495.194, np.nan],
+                       "p": [0.00012345, 0.5]})
+    assert tables.to_markdown(df, {"p": 4}) == (
+        "| net | n | median | p |\n"
+        "|---|---:|---:|---:|\n"
+        "| ann | 20 | 495.19 | 0.000123 |\n"
+        "| a\\|b | 3 | - | 0.5000 |\n")
+    assert tables.to_markdown(df.iloc[:0]) == "_(none)_\n"
+
+
+def test_latex_escapes_and_groups():
+    df = pd.DataFrame({"net_type": ["snn"], "score": [6371.29]})
+    tex = tables.to_latex(df, caption="Best 50% & more", label="tab:x")
+    assert r"net\_type & score \\" in tex and r"snn & 6,371.29 \\" in tex
+    assert r"\caption{Best 50\% \& more}" in tex and r"\label{tab:x}" in tex
+    cols = pd.MultiIndex.from_tuples([("cartpole", "train", "mean"), ("cartpole", "train", "std"),
+                                      ("cartpole", "eval", "mean"), ("ant", "train", "mean")])
+    grouped = pd.DataFrame([[1.0, 2.0, 3.0, 4.0]], columns=cols,
+                           index=pd.Index(["[2] * 1"], name="architecture"))
+    tex = tables.to_latex(grouped)
+    assert r" & \multicolumn{3}{c}{cartpole} & \multicolumn{1}{c}{ant} \\ " \
+           r"\cmidrule(lr){2-4} \cmidrule(lr){5-5}" in tex
+    assert r"\multicolumn{2}{c}{train} & \multicolumn{1}{c}{eval} & \multicolumn{1}{c}{train}" in tex
+    assert r"architecture & mean & std & mean & mean \\" in tex
+    assert r"[2] * 1 & 1.00 & 2.00 & 3.00 & 4.00 \\" in tex
