@@ -39,7 +39,9 @@ def runtime_table(runs: pd.DataFrame) -> pd.DataFrame:
 
     Columns: a MultiIndex ``(task, phase, stat)`` with phase ``train`` /
     ``eval`` and stat ``mean, std, paper mean, paper std``. Runs without a
-    timing (pending, failed) are left out. NaN where there is nothing.
+    timing (pending, failed) are left out. NaN where there is nothing; the
+    paper's number appears only beside an architecture of ours, so
+    ``table[task].dropna(how="all")`` is that task's own table.
     """
     timed = runs[np.isfinite(runs["train_seconds"].astype(float))
                  | np.isfinite(runs["eval_seconds"].astype(float))]
@@ -58,9 +60,10 @@ def runtime_table(runs: pd.DataFrame) -> pd.DataFrame:
             for i, (ph, col) in enumerate((("train", "train_seconds"), ("eval", "eval_seconds"))):
                 v = sel[col].to_numpy(float)
                 v = v[np.isfinite(v)]
-                if v.size:
-                    out.loc[row, (task, ph, "mean")] = v.mean()
-                    out.loc[row, (task, ph, "std")] = v.std(ddof=1) if v.size > 1 else np.nan
+                if not v.size:
+                    continue  # as Table 2's "-": no paper number beside an arch we did not run
+                out.loc[row, (task, ph, "mean")] = v.mean()
+                out.loc[row, (task, ph, "std")] = v.std(ddof=1) if v.size > 1 else np.nan
                 p = paper.get(task, {}).get(row)
                 if p is not None:
                     out.loc[row, (task, ph, "paper mean")] = p[2 * i]

@@ -39,7 +39,7 @@ def test_paper_values_cite_tables():
 def test_runtime_table(runs):
     rt = tables.runtime_table(runs)
     assert list(rt.columns.get_level_values("task").unique()) == ["cartpole", "ant_v4"]
-    cp = rt["cartpole"]
+    cp = rt["cartpole"].dropna(how="all")
     assert cp.loc["[8] * 1", ("train", "mean")] == 12.0
     # ANN and SNN pooled: 10..14 twice
     assert cp.loc["[8] * 1", ("train", "std")] == pytest.approx(np.std([10, 11, 12, 13, 14] * 2, ddof=1))
@@ -49,7 +49,8 @@ def test_runtime_table(runs):
     assert cp.loc["Total", ("eval", "mean")] == 2.0 and cp.loc["Total", ("train", "paper mean")] == 47.84
     assert list(cp.index) == ["[8] * 1", "[8] * 2", "[8] * 4", "[64] * 1", "[64] * 2",
                               "[64] * 4", "Total"]
-    v4 = rt["ant_v4"]
+    v4 = rt["ant_v4"].dropna(how="all")
+    assert list(v4.index) == ["[256] * 1", "[512] * 1", "[512] * 2", "Total"]
     assert v4.loc["[512] * 1", ("train", "paper mean")] == 12104.90
     assert np.isnan(v4.loc["[256] * 1", ("train", "paper mean")])
 
