@@ -23,16 +23,19 @@ Training methods (``spec.net``):
 
 - ``sg``: the fixed surrogate of ``spec.snn`` (Table 1: rectangular, width 0.5,
   decay 0.2, threshold 0.5).
-- ``lsg``: our reading of Lian et al., IJCAI 2023 ("Learnable Surrogate
-  Gradient", as far as public text shows; SPEC §4). Each LIF layer, per
-  member, has one learnable decay beta = sigmoid(b), initialised to 0.2, used
-  in v[t] = beta v[t-1] (1 - s[t-1]) + I[t]; the rectangular surrogate's width
-  is tied to it, a = 2 v_thr sqrt(1 + beta^2), recomputed from the current
-  beta at every forward. The tie carries no gradient (runners/surrogates.py
-  detaches a tensor width): b learns only through the membrane dynamics, and
-  the width follows. The non-spiking readout's decay is learnable too
-  (``learn_readout_decay``, a choice: it is a layer with a decay, and Lian et
-  al. make every layer's decay trainable).
+- ``lsg``: OUR READING of Lian et al., IJCAI 2023, "Learnable Surrogate
+  Gradient for Direct Training Spiking Neural Networks" (SPEC §4; the public
+  abstract says the SG width should follow the membrane-potential
+  distribution, which depends on the decay, and that trainable decays
+  implement this). Each LIF layer has, per member, one learnable decay
+  beta = sigmoid(b), initialised to ``snn.decay`` (Table 1: 0.2), used in
+  v[t] = beta v[t-1] (1 - s[t-1]) + I[t]; the rectangular surrogate's width
+  is tied to it, a = 2 v_thr sqrt(1 + beta^2) (1.02 at beta 0.2, where SG
+  uses 0.5), recomputed from the current beta at every forward. The tie
+  carries no gradient (runners/surrogates.py detaches a tensor width): b
+  learns only through the membrane dynamics, and the width follows. The
+  non-spiking readout's decay is learnable too (``learn_readout_decay``, a
+  choice: it is a layer with a decay; it has no surrogate).
 
 Layer-major evaluation: a feed-forward SNN's layer l at time t depends only on
 layer l-1 at time t and on its own past, so each layer is run over the whole
@@ -87,12 +90,10 @@ class TrackingOptions:
     """Adam learning rate (Table 1: 1e-3)."""
     window: int = 0
     """BPTT window in samples; 0 = the whole signal (one step per minibatch)."""
-    eval_window: int = 250
-    """Time chunk for validation (no gradient; only bounds memory, same result)."""
+    eval_window: int = 50
+    """Time chunk of validation in samples (no gradient: bounds memory only, same result)."""
     eval_batch: int = 128
-    """Validation signals per forward (only bounds memory)."""
-    decay_init: float = 0.2
-    """LSG: initial beta of every learnable decay, in (0, 1) (Table 1: 0.2)."""
+    """Validation signals per forward (bounds memory only)."""
     learn_readout_decay: bool = True
     """LSG: the non-spiking readout's decay is learnable too (a choice)."""
 
@@ -103,10 +104,7 @@ class TrackingOptions:
         unknown = sorted(set(d) - names)
         if unknown:
             raise KeyError(f"unknown tracking option '{unknown[0]}'; allowed: {', '.join(sorted(names))}")
-        opts = cls(**d)
-        if not 0 < opts.decay_init < 1:
-            raise ValueError(f"decay_init must lie in (0, 1), got {opts.decay_init}")
-        return opts
+        return cls(**d)
 
 
 def make_signals(n: int, length: int, generator: torch.Generator, sinusoids: int = 16,
@@ -153,7 +151,7 @@ class TrackingSNN(nn.Module):
     """
 
     def __init__(self, members: int, topology: list[int], gens: list[torch.Generator], cfg: SNNConfig,
-                 learnable_decay: bool = False, decay_init: float = 0.2, learn_readout_decay: bool = True):
+                 learnable_decay: bool = False, learn_readout_decay: bool = True):
         super().__init__()
         if not topology or any(int(w) < 1 for w in topology):
             raise ValueError(f"topology must be a non-empty list of positive widths, got {topology}")
@@ -169,9 +167,11 @@ class TrackingSNN(nn.Module):
         if learnable_decay:
             if cfg.surrogate != "rectangular":
                 raise ValueError("LSG ties the width of the rectangular surrogate; set snn.surrogate=rectangular")
+            if not 0 < cfg.decay < 1:
+                raise ValueError(f"LSG starts from beta = snn.decay, which must lie in (0, 1), got {cfg.decay}")
             n = len(self.topology) + int(learn_readout_decay)
-            # [K, n]: beta = sigmoid(b), one per LIF layer and member.
-            self.decay_logit = nn.Parameter(torch.full((members, n), math.log(decay_init / (1 - decay_init))))
+            # [K, n]: beta = sigmoid(b), one per LIF layer and member, starting at snn.decay (Table 1: 0.2).
+            self.decay_logit = nn.Parameter(torch.full((members, n), math.log(cfg.decay / (1 - cfg.decay))))
 
     def n_params(self) -> int:
         """Weights and biases (+ the learnable decays), per member."""
@@ -225,7 +225,7 @@ def build_tracking_model(spec: RunSpec, opts: TrackingOptions) -> TrackingSNN:
         raise ValueError(f"unknown tracking net '{spec.net}'; allowed: {', '.join(NETS)}")
     gens = member_generators(spec.seeds, "cpu", salt=INIT_SALT)
     return TrackingSNN(len(spec.seeds), spec.topology, gens, spec.snn, learnable_decay=spec.net == "lsg",
-                       decay_init=opts.decay_init, learn_readout_decay=opts.learn_readout_decay)
+                       learn_readout_decay=opts.learn_readout_decay)
 
 
 def member_mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

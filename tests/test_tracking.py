@@ -138,9 +138,14 @@ def test_lsg_readout_decay_can_stay_fixed():
     assert m.lifs()[-1].cfg.decay == 0.2
 
 
-def test_lsg_needs_the_rectangular_surrogate():
+def test_lsg_needs_the_rectangular_surrogate_and_a_decay_in_the_unit_interval():
+    gens = member_generators([0], "cpu", 2)
     with pytest.raises(ValueError, match="rectangular"):
-        TrackingSNN(1, [4], member_generators([0], "cpu", 2), SNNConfig(surrogate="sigmoid"), learnable_decay=True)
+        TrackingSNN(1, [4], gens, SNNConfig(surrogate="sigmoid"), learnable_decay=True)
+    with pytest.raises(ValueError, match="snn.decay"):
+        TrackingSNN(1, [4], gens, SNNConfig(decay=0.0), learnable_decay=True)
+    assert TrackingSNN(1, [4], gens, SNNConfig(decay=0.7), learnable_decay=True).decays().flatten().tolist() == \
+        pytest.approx([0.7, 0.7])
 
 
 # --- trainer -------------------------------------------------------------------
