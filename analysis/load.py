@@ -125,7 +125,8 @@ def ledger_path(source: Path | str) -> Path:
 def _connect(path: Path) -> sqlite3.Connection:
     if not path.is_file():
         raise FileNotFoundError(f"no ledger at {path}")
-    return sqlite3.connect(f"file:{path.resolve()}?mode=ro", uri=True)
+    # Read-only; wait out the driver's short write transactions (rollback journal).
+    return sqlite3.connect(f"file:{path.resolve()}?mode=ro", uri=True, timeout=30.0)
 
 
 def _tables(con: sqlite3.Connection) -> set[str]:

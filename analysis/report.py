@@ -148,6 +148,19 @@ def _provenance(b: _Builder, sweep: Sweep):
             b.code(json.dumps(meta["config"], indent=2, sort_keys=True), "Resolved config")
 
 
+PAPER_REFS = {
+    ("cartpole", "arch"): "Fig. 4", ("cartpole", "params"): "Fig. 5",
+    ("ant", "params"): "Fig. 6", ("tracking", "params"): "Fig. 7",
+    ("ant_v4", "popsan"): "Fig. 8", ("cartpole", "best"): "Table 3", ("ant", "best"): "Table 4",
+}
+"""Which figure or table of the paper a (task, item) of the report reproduces."""
+
+
+def _ref(task: str, item: str) -> str:
+    ref = PAPER_REFS.get((task, item))
+    return f" (paper {ref})" if ref else ""
+
+
 def _task_section(b: _Builder, sweep: Sweep, task: str):
     runs = sweep.runs[sweep.runs["task"] == task]
     ok = scored(runs)
@@ -164,31 +177,33 @@ def _task_section(b: _Builder, sweep: Sweep, task: str):
 
     b.heading("Figures", 3)
     b.figure(figures.score_vs_architecture(runs, task), f"{task}_score_vs_architecture",
-             f"{title}: median (dot) and Q1-Q3 (bar) over seeds per architecture "
-             "(paper Figs. 4 and 6).")
+             f"{title}: median (dot) and Q1-Q3 (bar) over seeds per architecture"
+             f"{_ref(task, 'arch')}.")
     if task == "tracking" and {"sg", "lsg"} & set(nets):
         b.figure(figures.tracking_loss_vs_params(runs, task,
                                                  [n for n in ("sg", "lsg") if n in nets]),
                  f"{task}_loss_vs_params",
-                 f"{title}: validation loss against parameters, SG vs LSG (paper Fig. 7).")
+                 f"{title}: validation loss against parameters, SG vs LSG"
+                 f"{_ref(task, 'params')}.")
     else:
         b.figure(figures.score_vs_params(runs, task), f"{task}_score_vs_params",
                  f"{title}: score against parameters, colour = layers "
-                 "(1 green, 2 blue, 4 purple; paper Figs. 5 and 6).")
+                 f"(1 green, 2 blue, 4 purple){_ref(task, 'params')}.")
     if {"snn", "popsan"} <= set(nets):
         b.figure(figures.popsan_boxplots(runs, task), f"{task}_popsan_boxplots",
-                 f"{title}: our SNN vs PopSAN, best topology at each depth (paper Fig. 8).")
+                 f"{title}: our SNN vs PopSAN, best topology at each depth"
+                 f"{_ref(task, 'popsan')}.")
     b.figure(figures.learning_curves(sweep.curves, runs, task), f"{task}_learning_curves",
              f"{title}: learning curves of the best 3 topologies per net, "
              "median and Q1-Q3 over seeds.")
 
     b.heading("Tables", 3)
     best = tables.best_table(runs)
-    b.table(best.drop(columns=["task"]), f"{task}_best", f"{title}: best topology per net by median "
-            "(paper Tables 3 and 4)", digits={"n": 0, "layers": 0})
+    b.table(best.drop(columns=["task"]), f"{task}_best", f"{title}: best topology per net by "
+            f"median{_ref(task, 'best')}", digits={"n": 0, "layers": 0})
     if {"snn", "popsan"} <= set(nets):
         b.table(tables.popsan_table(runs, task), f"{task}_popsan_ratio",
-                f"{title}: median ratio of our SNN to PopSAN (paper Fig. 8)",
+                f"{title}: median ratio of our SNN to PopSAN{_ref(task, 'popsan')}",
                 digits={"layers": 0})
 
     b.heading("Statistics", 3)
@@ -215,8 +230,10 @@ def _task_section(b: _Builder, sweep: Sweep, task: str):
                     digits={"n_": 0, "bin_": 0})
     depth = stats.depth_claim_test(runs, permutations=PERMUTATIONS, seed=SEED)
     if not depth.empty:
+        claim = "'SNNs do best with 1 layer, ANNs with more'" if "ann" in nets \
+            else "'spiking networks do best with 1 layer'"
         b.table(depth.drop(columns=["task"]), f"{task}_depth_test",
-                f"{title}: test of 'SNNs do best with 1 layer, ANNs with more'",
+                f"{title}: test of {claim}",
                 digits={"strata": 0, "p": 4})
         b.para("Depth test: per net, effect = mean over strata of median(2 and 4 layers) - "
                "median(1 layer), in better-is-positive units, with strata of equal width "
@@ -278,7 +295,10 @@ def _methods(b: _Builder):
            "intervals of a bootstrap that resamples seeds with replacement within each stratum "
            "(topology, net). Probability of improvement is P(X > Y) + P(X = Y)/2 over all pairs "
            "of runs (Mann-Whitney U / nm); for a loss, lower counts as better. Diverged runs "
-           "count with their score where they have one; failed and pending runs do not count.")
+           "would count with their score, but the runners record none, so they drop out and "
+           "the `diverged` column of each summary counts them (the surviving seeds of a "
+           "topology with many of them look better than it is); failed and pending runs do "
+           "not count.")
 
 
 # ---------------------------------------------------------------------------
