@@ -20,7 +20,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=None, metavar="DIR",
                         help="output folder (default: the first PATH's folder)")
     args = parser.parse_args(argv)
-    path = write_report(args.paths if len(args.paths) > 1 else args.paths[0], args.out)
+    try:
+        path = write_report(args.paths if len(args.paths) > 1 else args.paths[0], args.out)
+    except FileNotFoundError as e:
+        print(f"python -m analysis: {e}", file=sys.stderr)
+        return 2
     print(path)
     return 0
 

@@ -158,6 +158,9 @@ def test_cli(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert Path(proc.stdout.strip()) == tmp_path / "r" / "report.html"
     assert (tmp_path / "r" / "report.md").exists()
+    missing = subprocess.run([sys.executable, "-m", "analysis", str(tmp_path / "nowhere")],
+                             cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert missing.returncode == 2 and "no ledger at" in missing.stderr
 
 
 def test_never_imports_torch(tmp_path):
@@ -214,3 +217,12 @@ def test_html_in_chromium(full_report, tmp_path):
     messages = open_in_chromium(html_path, shot, tmp_path)
     assert messages == []
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 50_000
+
+
+def test_several_sweeps_in_one_report(tmp_path):
+    write_ledger(tmp_path / "a", synthetic_grid("cartpole", topologies=([8],)), meta={"name": "cp"})
+    write_ledger(tmp_path / "b", synthetic_grid("ant", topologies=([8],)), meta={"name": "an"})
+    md = report.write_report([tmp_path / "a", tmp_path / "b"], tmp_path / "out") \
+        .with_suffix(".md").read_text()
+    assert "# Sweep report: cp, an" in md and "## Cartpole" in md and "## Ant\n" in md
+    assert "### Sweep `cp`" in md and "### Sweep `an`" in md
