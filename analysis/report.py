@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import matplotlib
 import pandas as pd
 from matplotlib.figure import Figure
 
@@ -90,8 +91,10 @@ class _Builder:
     def figure(self, fig: Figure, name: str, caption: str):
         name = _slug(name)
         png_path = self.out_dir / "figures" / f"{name}.png"
-        fig.savefig(png_path, dpi=PNG_DPI)
-        fig.savefig(self.out_dir / "figures" / f"{name}.svg")
+        # No dates and fixed SVG ids: the same ledger gives byte-identical files.
+        with matplotlib.rc_context({"svg.hashsalt": "analysis"}):
+            fig.savefig(png_path, dpi=PNG_DPI, metadata={"Software": None})
+            fig.savefig(self.out_dir / "figures" / f"{name}.svg", metadata={"Date": None})
         self.blocks.append(Block("figure", caption, name=name, png=png_path.read_bytes()))
 
 

@@ -115,6 +115,9 @@ def test_report_is_deterministic(tmp_path):
     strip = lambda s: re.sub(r"Generated .*? by", "", s)  # noqa: E731
     assert strip((tmp_path / "a" / "report.md").read_text()) == \
         strip((tmp_path / "b" / "report.md").read_text())
+    for fig in ("cartpole_score_vs_params.svg", "cartpole_score_vs_params.png"):
+        assert (tmp_path / "a" / "figures" / fig).read_bytes() == \
+            (tmp_path / "b" / "figures" / fig).read_bytes()
     for tex in ("cartpole_summary", "cartpole_poi_snn_ann_params", "cartpole_depth_test"):
         assert (tmp_path / "a" / "tables" / f"{tex}.tex").read_text() == \
             (tmp_path / "b" / "tables" / f"{tex}.tex").read_text()
