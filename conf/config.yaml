@@ -23,3 +23,4 @@ dry_run: false
 report: true
 progress: true
 checkpoints: false
+ledger_journal: wal       # wal | delete (sweep folder on a network filesystem)

@@ -122,6 +122,9 @@ class SweepConfig:
     """Show the progress bar (only on a terminal; a plain line per 10% otherwise)."""
     checkpoints: bool = False
     """Save each job's trained members under SWEEP/checkpoints/JOB_ID.pt."""
+    ledger_journal: str = "wal"
+    """SQLite journal of the ledger: wal (fast, readers on this host) | delete
+    (for a sweep folder on a network filesystem read from other hosts)."""
 
 
 def _register() -> None:
@@ -208,6 +211,8 @@ def validate(c: SweepConfig) -> None:
 
         if not torch.cuda.is_available():
             raise ConfigError(f"device: '{c.device}' but no CUDA device is visible here; allowed: cpu")
+    if c.ledger_journal not in ("wal", "delete"):
+        _bad("ledger_journal", repr(c.ledger_journal), ("wal", "delete"))
     ex = c.executor
     if ex.name not in EXECUTORS:
         _bad("executor.name", repr(ex.name), EXECUTORS)

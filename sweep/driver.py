@@ -82,7 +82,7 @@ def _check_resumable(ledger_path: Path, cfg: SweepConfig) -> set[str]:
 
 def _run_locked(cfg: SweepConfig, argv: list[str], sweep_dir: Path, runs) -> int:
     t0 = time.time()
-    ledger = Ledger(sweep_dir / FILENAME)
+    ledger = Ledger(sweep_dir / FILENAME, journal=cfg.ledger_journal)
     interrupted = ledger.close_interrupted(t0)
     if interrupted:
         log.info("resume: %d attempt(s) were in flight when the last driver stopped", interrupted)

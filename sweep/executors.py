@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from sweep.config import SweepConfig, cores
-from sweep.worker import Attempt, execute, serve
+from sweep.worker import Attempt, execute_captured, serve
 
 log = logging.getLogger("sweep")
 
@@ -287,10 +287,7 @@ class RayExecutor:
         for ref in ready:
             job_id = self.inflight.pop(ref)
             try:
-                records, worker = ray.get(ref)
-                events.append(Event("done", job_id, records=records, worker=worker))
-            except ray.exceptions.RayTaskError as e:  # the job raised: str(e) has its traceback
-                events.append(Event("error", job_id, error=str(e), worker="ray"))
+                events.append(_event(job_id, ray.get(ref), "ray"))
             except ray.exceptions.RayError as e:  # worker or node died, out of memory, ...
                 events.append(Event("died", job_id, error=f"{type(e).__name__}: {e}", worker="ray"))
         return events
@@ -303,7 +300,14 @@ class RayExecutor:
 
 
 def _ray_execute(attempt: Attempt):
-    return execute(attempt)
+    return execute_captured(attempt)
+
+
+def _event(job_id: str, outcome: tuple, worker: str) -> Event:
+    """An Event from execute_captured's return value."""
+    if outcome[0] == "done":
+        return Event("done", job_id, records=outcome[1], worker=outcome[2])
+    return Event("error", job_id, error=outcome[1], worker=worker)
 
 
 # ---------------------------------------------------------------- slurm
@@ -338,7 +342,7 @@ class SubmititExecutor:
     def submit(self, attempt: Attempt) -> str:
         attempt.spec["device"] = self.device
         attempt.spec["threads"] = self.threads
-        job = self.executor.submit(execute, attempt)
+        job = self.executor.submit(execute_captured, attempt)
         self.inflight[attempt.job_id] = job
         return f"submitit:{job.job_id}"
 
@@ -355,11 +359,8 @@ class SubmititExecutor:
                 del self.inflight[job_id]
                 worker = f"submitit:{job.job_id}"
                 try:
-                    records, worker = job.result()
-                    events.append(Event("done", job_id, records=records, worker=worker))
-                except FailedJobError as e:  # the job raised; the message has its traceback
-                    events.append(Event("error", job_id, error=str(e), worker=worker))
-                except UncompletedJobError as e:  # killed, timed out, node failure
+                    events.append(_event(job_id, job.result(), worker))
+                except (FailedJobError, UncompletedJobError) as e:  # killed, timed out, node failure
                     events.append(Event("died", job_id, error=str(e), worker=worker))
                 except Exception as e:  # e.g. an unreadable result pickle
                     events.append(Event("died", job_id, error=f"{type(e).__name__}: {e}", worker=worker))

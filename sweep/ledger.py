@@ -5,8 +5,14 @@ so a killed driver loses only the jobs that were in flight. Additions to the
 documented schema (allowed by docs/ledger.md): ``attempts.worker`` and the
 ``meta`` keys ``settings`` (what a resumed sweep must match, see
 :func:`sweep.expand.settings`) and ``invocations`` (how many times the sweep
-was started). The rollback journal (not WAL) is kept on purpose: WAL is unsafe
-on network filesystems, where cluster sweeps often live.
+was started).
+
+Journal: WAL with synchronous=NORMAL by default, so a commit costs no fsync
+(on this VM's disk an fsync is ~10-30 ms, which would dominate the scheduler)
+yet survives a killed driver; only a power cut can lose the last commits,
+whose jobs then simply run again. WAL needs every reader on the same host:
+for a sweep folder on a network filesystem read from other machines, set
+``ledger_journal=delete`` (rollback journal, synchronous=FULL).
 """
 from __future__ import annotations
 
@@ -55,6 +61,8 @@ CREATE INDEX IF NOT EXISTS runs_cell ON runs (task, net, topology);
 CREATE INDEX IF NOT EXISTS runs_job ON runs (job_id);
 """
 
+JOURNALS = ("wal", "delete")
+
 FINISHED = ("ok", "diverged")
 """Run statuses that are results: a resumed sweep skips these runs."""
 
@@ -62,12 +70,15 @@ FINISHED = ("ok", "diverged")
 class Ledger:
     """The driver's handle on ledger.sqlite."""
 
-    def __init__(self, path: Path, readonly: bool = False):
+    def __init__(self, path: Path, readonly: bool = False, journal: str = "wal"):
         self.path = Path(path)
         uri = f"file:{self.path}?mode=ro" if readonly else f"file:{self.path}"
         # Users may read the file while the sweep runs: wait for their locks.
         self.con = sqlite3.connect(uri, uri=True, timeout=60.0, isolation_level="DEFERRED")
         if not readonly:
+            sync = "NORMAL" if journal == "wal" else "FULL"
+            self.con.execute(f"PRAGMA journal_mode={journal.upper()}")
+            self.con.execute(f"PRAGMA synchronous={sync}")
             self.con.executescript(SCHEMA)
             self.con.commit()
 

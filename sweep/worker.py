@@ -46,6 +46,17 @@ def execute(task: Attempt, on_update: Callable | None = None) -> tuple[list[dict
     return records, describe_worker(task.spec.get("device", "cpu"))
 
 
+def execute_captured(task: Attempt, on_update: Callable | None = None) -> tuple:
+    """execute(), with the job's own exception turned into data: ("done",
+    records, worker) or ("error", traceback). Every executor reports a job's
+    traceback in this one format; only a dead worker is left to the executor."""
+    try:
+        records, worker = execute(task, on_update)
+        return ("done", records, worker)
+    except Exception:
+        return ("error", traceback.format_exc())
+
+
 def describe_worker(device: str) -> str:
     return f"{socket.gethostname()}:{os.getpid()}:{device}"
 
@@ -75,11 +86,8 @@ def serve(conn, parent_pid: int, progress_seconds: float) -> None:
                 last[0] = t
                 conn.send(("progress", task.job_id, _picklable(args, kwargs)))
 
-        try:
-            records, worker = execute(task, on_update)
-            conn.send(("done", task.job_id, records, worker))
-        except Exception:
-            conn.send(("error", task.job_id, traceback.format_exc()))
+        kind, *rest = execute_captured(task, on_update)
+        conn.send((kind, task.job_id, *rest))
 
 
 def _picklable(args, kwargs):
