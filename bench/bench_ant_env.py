@@ -36,13 +36,22 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from runners.envs import ant, ant_v4  # noqa: E402
 
 
-def best_rate(fn, work: int, repeats: int) -> float:
+CPU_RATE: dict[str, float] = {}
+"""Row -> env-steps per CPU-second of this process (all its threads) in the
+best run: a load-independent view of the cost, printed beside the wall rate."""
+
+
+def best_rate(fn, work: int, repeats: int, row: str | None = None) -> float:
     """work units / best wall time of fn() over `repeats` runs."""
-    best = float("inf")
+    best, best_cpu = float("inf"), float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        if wall < best:
+            best, best_cpu = wall, cpu
+    if row is not None:
+        CPU_RATE[row] = work / max(best_cpu, 1e-9)
     return work / best
 
 
@@ -65,7 +74,8 @@ def bench_ours(mod, envs, steps, threads, repeats, policy=None):
                 state = state * ~(term | trunc)[..., None]
 
     env.step(actions[0])  # warm-up
-    return best_rate(run, envs * steps, repeats), env
+    row = "ours" if policy is None else "ours+SNN[64]"
+    return best_rate(run, envs * steps, repeats, row), env
 
 
 def bench_batch(env, steps, repeats):
@@ -78,7 +88,7 @@ def bench_batch(env, steps, repeats):
             sim._ctrl[:] = ctrl
             sim.batch.step(nstep=sim.nstep)
 
-    return best_rate(run, sim.nsim * steps, repeats)
+    return best_rate(run, sim.nsim * steps, repeats, "batch.step")
 
 
 def _states(env):
@@ -110,7 +120,8 @@ def bench_rollout(env, steps, threads, repeats):
         def open_loop():
             r.rollout(m, datas, x0, ctrl, nstep=steps * nstep)
 
-        return best_rate(per_step, n * steps, repeats), best_rate(open_loop, n * steps, repeats)
+        return (best_rate(per_step, n * steps, repeats, "rollout/step"),
+                best_rate(open_loop, n * steps, repeats, "physics limit"))
 
 
 def bench_gymnasium(kind: str, n: int, steps: int, repeats: int) -> float:
@@ -129,7 +140,7 @@ def bench_gymnasium(kind: str, n: int, steps: int, repeats: int) -> float:
             for a in acts:
                 vec.step(a)
 
-        rate = best_rate(run, n * steps, repeats)
+        rate = best_rate(run, n * steps, repeats, "gym Sync(64)" if kind == "sync" else None)
         vec.close()
     return rate
 
@@ -164,8 +175,10 @@ def main(argv=None):
         rows["gym Sync(64)"] = bench_gymnasium("sync", 64, max(args.steps, 20), args.repeats)
         rows["gym Async(2)"] = bench_gymnasium("async", 2, 300, args.repeats)
 
+    print(f"  {'row':<16} {'env-steps/s':>12} {'per CPU-s':>10}")
     for k, v in rows.items():
-        print(f"  {k:<16} {v:>10,.0f} env-steps/s")
+        cpu = f"{CPU_RATE[k]:>10,.0f}" if k in CPU_RATE else f"{'n/a':>10}"
+        print(f"  {k:<16} {v:>12,.0f} {cpu}")
     limit = rows["physics limit"]
     print(f"  ours / physics limit          {rows['ours'] / limit:6.1%}   (target >= 85%)")
     print(f"  ours / batch.step             {rows['ours'] / rows['batch.step']:6.1%}")
