@@ -22,6 +22,10 @@ from __future__ import annotations
 
 import argparse
 import os
+
+# Before torch loads OpenMP: spinning OpenMP threads steal the cores MuJoCo's
+# batch threads step on (SPEC §6; measured here: -30% env throughput).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import sys
 import time
 import warnings

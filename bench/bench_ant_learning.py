@@ -17,6 +17,10 @@ from __future__ import annotations
 import argparse
 import math
 import os
+
+# Before torch loads OpenMP: spinning OpenMP threads steal the cores MuJoCo's
+# batch threads step on (SPEC §6; measured here: -30% env throughput).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import sys
 import time
 
@@ -48,7 +52,6 @@ def main(argv=None):
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--backend", default="cpu", choices=["cpu", "warp"])
     args = ap.parse_args(argv)
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     load0 = os.getloadavg()
     print(f"{args.task} {args.net} {args.topology}, {args.envs} envs, {args.updates} updates, "
           f"device {args.device}, backend {args.backend}, {args.threads} threads; "
