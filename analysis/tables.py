@@ -17,9 +17,9 @@ import numpy as np
 import pandas as pd
 import yaml
 
-from analysis.figures import net_title, popsan_comparison, task_title
+from analysis.figures import popsan_comparison
 from analysis.load import arch_order, higher_is_better, nets_in, scored, tasks_in
-from analysis.stats import quartiles, summary
+from analysis.stats import summary
 
 PAPER_VALUES = Path(__file__).with_name("paper_values.yaml")
 
