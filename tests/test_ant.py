@@ -178,3 +178,13 @@ def test_pure_observation_function_batches_over_leading_dims():
     obs = ant_observation(qpos, torch.zeros(2, 3, 14), torch.zeros(2, 3, 24), torch.zeros(2, 3, 8),
                           -torch.ones(8), torch.ones(8), torch.tensor([1000.0, 0, 0]))
     assert obs.shape == (2, 3, 60) and torch.all(obs[..., 10] == 1)
+
+
+def test_registry_builds_both_tasks_with_string_options():
+    from runners.tasks import make_env
+
+    a = make_env("ant", [0, 1], 3, "cpu", nthread=1, dtype="float64", max_episode_steps=4)
+    b = make_env("ant_v4", [0], 2, "cpu", nthread=1)
+    assert a.reset().shape == (2, 3, 60) and a.reset().dtype == torch.float64
+    assert a.max_episode_steps == 4 and b.max_episode_steps == 1000
+    assert b.reset().shape == (1, 2, 27) and (b.obs_dim, b.act_dim) == (27, 8)
