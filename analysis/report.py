@@ -117,6 +117,12 @@ def _overview(b: _Builder, sweep: Sweep):
         parts.append("No run has a score yet, so there are no figures or statistics.")
     b.para(" ".join(parts))
     b.para("Sources: " + ", ".join(f"`{p}`" for p in sweep.sources))
+    for name, meta in sweep.meta.items():
+        if meta:
+            commit = str(meta.get("git_commit") or "-")[:12]
+            dirty = " (dirty)" if meta.get("git_dirty") else ""
+            b.para(f"`{name}`: git {commit}{dirty}, device {meta.get('device', '-')}, "
+                   f"last updated {_time(meta.get('updated_at'))} (details under Provenance).")
     if not runs.empty:
         b.table(tables.status_table(runs), "run_status", "Runs by status", digits=0)
 
