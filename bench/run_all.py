@@ -1,0 +1,208 @@
+"""Run every benchmark in bench/ and write BENCHMARKS.md from what they print.
+
+Each ``bench/bench_*.py`` that exists runs as its own subprocess (with
+OMP_WAIT_POLICY=PASSIVE and a timeout; on a timeout its whole process group is
+ended and what it printed so far is kept). The scripts print Markdown tables
+and ratio lines against a peer measured in the same run; this collects their
+stdout verbatim, one section per script, under a header with the machine, the
+versions, the date and the load, and a summary of every ratio line.
+
+``--quick`` runs each script with the reduced options in :data:`QUICK` (the
+report says so and lists them); without it each runs with its defaults, which
+on this 2-core machine takes hours (the grid cost alone trains 60 full runs).
+
+    python bench/run_all.py [--quick] [--only bench_skrl.py ...] [--timeout S] [--out BENCHMARKS.md]
+"""
+from __future__ import annotations
+
+import argparse
+import ast
+import importlib.metadata
+import os
+import platform
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BENCH = ROOT / "bench"
+sys.path.insert(0, str(ROOT))
+
+# Reduced options per script for --quick: each keeps its peer comparison and
+# finishes in minutes on 2 shared cores. Scripts not listed run with defaults.
+QUICK: dict[str, list[str]] = {
+    "bench_cartpole_learning.py": ["--seeds", "2", "--skip-timing"],
+    "bench_seed_stacking.py": ["--seeds", "4", "--updates", "3"],
+    "bench_scheduler.py": [],
+    "bench_ant_env.py": ["--envs", "512", "--steps", "5", "--repeats", "1"],
+    "bench_ant_learning.py": ["--envs", "64", "--eval-envs", "8", "--updates", "2"],
+    "bench_tracking.py": ["--members", "4", "--samples", "100", "--skip-grid"],
+    "bench_skrl.py": ["--quick"],
+    "bench_grid_cost.py": ["--quick"],
+}
+ORDER = list(QUICK)  # scripts run in this order, then any others by name
+TIMEOUT_QUICK, TIMEOUT_FULL = 900, 6 * 3600
+PACKAGES = ("torch", "numpy", "gymnasium", "mujoco", "skrl", "snntorch", "hydra-core")
+
+
+def scripts(only: list[str]) -> list[Path]:
+    found = {p.name: p for p in BENCH.glob("bench_*.py")}
+    names = [n for n in ORDER if n in found] + sorted(n for n in found if n not in ORDER)
+    if only:
+        unknown = sorted(set(only) - set(found))
+        if unknown:
+            raise SystemExit(f"no such benchmark: {', '.join(unknown)}; found: {', '.join(sorted(found))}")
+        names = [n for n in names if n in only]
+    return [found[n] for n in names]
+
+
+def title(path: Path) -> str:
+    doc = ast.get_docstring(ast.parse(path.read_text())) or ""
+    return doc.strip().splitlines()[0] if doc.strip() else path.stem
+
+
+def versions() -> str:
+    out = [f"python {platform.python_version()}"]
+    for name in PACKAGES:
+        try:
+            out.append(f"{name} {importlib.metadata.version(name)}")
+        except importlib.metadata.PackageNotFoundError:
+            out.append(f"{name} (not installed)")
+    return ", ".join(out)
+
+
+def commit() -> str:
+    try:
+        sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                             text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                               capture_output=True, text=True).stdout.strip()
+        return sha + (" (with uncommitted changes)" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def run(path: Path, args: list[str], timeout: float) -> dict:
+    """Run one benchmark; returns its stdout, stderr, exit code, wall seconds and loads."""
+    env = {**os.environ, "OMP_WAIT_POLICY": "PASSIVE", "PYTHONPATH": str(ROOT),
+           "PYTHONUNBUFFERED": "1"}
+    load0, t0 = os.getloadavg()[0], time.perf_counter()
+    proc = subprocess.Popen([sys.executable, str(path), *args], cwd=ROOT, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=timeout)
+        rc, status = proc.returncode, "ok" if proc.returncode == 0 else f"failed (exit {proc.returncode})"
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)  # the script and any workers it started
+        out, err = proc.communicate()
+        rc, status = None, f"timed out after {timeout:.0f} s (output so far kept)"
+    return {"stdout": out, "stderr": err, "rc": rc, "status": status, "wall": time.perf_counter() - t0,
+            "load": (load0, os.getloadavg()[0])}
+
+
+RATIO = re.compile(r"ratio|speed-?up|\d(\.\d+)?x\b", re.IGNORECASE)
+
+
+def ratio_lines(stdout: str) -> list[str]:
+    """The lines outside tables that state a ratio against a peer."""
+    return [line.strip() for line in stdout.splitlines()
+            if line.strip() and not line.lstrip().startswith("|") and RATIO.search(line)]
+
+
+def as_markdown(stdout: str) -> str:
+    """Tables as they are; every other run of lines in a text block."""
+    blocks, text = [], []
+
+    def flush():
+        if text:
+            blocks.append("```text\n" + "\n".join(text) + "\n```")
+            text.clear()
+
+    table: list[str] = []
+    for line in stdout.rstrip().splitlines():
+        if line.lstrip().startswith("|"):
+            flush()
+            table.append(line.strip())
+            continue
+        if table:
+            blocks.append("\n".join(table))
+            table = []
+        if line.strip():
+            text.append(line.rstrip())
+        else:
+            flush()
+    flush()
+    if table:
+        blocks.append("\n".join(table))
+    return "\n\n".join(blocks)
+
+
+def report(results: list[tuple[Path, list[str], dict]], quick: bool, started: str, machine: str) -> str:
+    mode = ("quick: each script with the reduced options shown (figures from short runs; ratios are "
+            "the meaningful part)" if quick else "full: each script with its default options")
+    lines = [
+        "# Benchmarks",
+        "",
+        f"Written by `python bench/run_all.py{' --quick' if quick else ''}` from one real run; do not edit by "
+        "hand, rerun it. Every script measures a peer in the same run and prints the ratio: timings on the "
+        "shared 2-core machine are only comparable within one script's run, so read the ratios, and the "
+        "load beside them.",
+        "",
+        f"- date: {started}",
+        f"- machine: {machine}",
+        f"- versions: {versions()}",
+        f"- commit: {commit()}",
+        f"- mode: {mode}",
+        "",
+        "## Summary",
+        "",
+        "| benchmark | options | status | wall s | load(1m) before -> after | ratios against the peer in the same run |",
+        "|---|---|---|---|---|---|",
+    ]
+    for path, args, r in results:
+        ratios = "<br>".join(ratio_lines(r["stdout"])) or "see its tables"
+        lines.append(f"| [{path.name}](#{path.stem}) | `{' '.join(args) or '(defaults)'}` | "
+                     f"{r['status']} | {r['wall']:.0f} | {r['load'][0]:.2f} -> {r['load'][1]:.2f} | "
+                     f"{ratios.replace('|', '/')} |")
+    for path, args, r in results:
+        lines += ["", f"## {path.stem}", "", f"{title(path)}", "",
+                  f"`{' '.join(['python', 'bench/' + path.name, *args])}`"
+                  f" — {r['status']}, {r['wall']:.0f} s, load(1m) {r['load'][0]:.2f} -> {r['load'][1]:.2f}", ""]
+        lines.append(as_markdown(r["stdout"]) or "_(printed nothing)_")
+        if r["rc"] != 0:
+            tail = "\n".join(r["stderr"].rstrip().splitlines()[-20:])
+            lines += ["", "<details><summary>stderr (last 20 lines)</summary>", "", "```text", tail, "```",
+                      "", "</details>"]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="reduced options per script (see QUICK)")
+    ap.add_argument("--only", nargs="+", default=[], metavar="SCRIPT", help="run only these bench_*.py files")
+    ap.add_argument("--timeout", type=float, default=0, help="seconds per script (default 900 quick, 6 h full)")
+    ap.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"))
+    args = ap.parse_args()
+    from bench.common import machine_line
+
+    timeout = args.timeout or (TIMEOUT_QUICK if args.quick else TIMEOUT_FULL)
+    started = time.strftime("%Y-%m-%d %H:%M %Z")
+    # The scripts set their own threads and print them; the header keeps the rest.
+    machine = re.sub(r" (threads|load\(1m\))=\S+| date=.*$", "", machine_line(threads=1)).removeprefix("machine: ")
+    results = []
+    for path in scripts(args.only):
+        opts = QUICK.get(path.name, []) if args.quick else []
+        print(f"run_all: {path.name} {' '.join(opts)} (timeout {timeout:.0f} s)", flush=True)
+        r = run(path, opts, timeout)
+        print(f"run_all: {path.name}: {r['status']}, {r['wall']:.0f} s", flush=True)
+        results.append((path, opts, r))
+        Path(args.out).write_text(report(results, args.quick, started, machine))  # partial report as we go
+    print(f"run_all: wrote {args.out}")
+    return 0 if all(r["rc"] == 0 for _, _, r in results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
