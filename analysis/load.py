@@ -125,8 +125,17 @@ def ledger_path(source: Path | str) -> Path:
 def _connect(path: Path) -> sqlite3.Connection:
     if not path.is_file():
         raise FileNotFoundError(f"no ledger at {path}")
-    # Read-only; wait out the driver's short write transactions (rollback journal).
-    return sqlite3.connect(f"file:{path.resolve()}?mode=ro", uri=True, timeout=30.0)
+    # Read-only, waiting out the driver's short write transactions. A WAL ledger
+    # in a folder we cannot write (a copy on read-only storage) cannot get its
+    # -shm file: then read it as immutable, which needs no locks.
+    uri = f"file:{path.resolve()}?mode=ro"
+    con = sqlite3.connect(uri, uri=True, timeout=30.0)
+    try:
+        con.execute("SELECT count(*) FROM sqlite_master").fetchone()
+    except sqlite3.OperationalError:
+        con.close()
+        con = sqlite3.connect(uri + "&immutable=1", uri=True)
+    return con
 
 
 def _tables(con: sqlite3.Connection) -> set[str]:

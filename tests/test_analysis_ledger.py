@@ -192,3 +192,21 @@ def test_n_params_helper():
     # [64] on cartpole: 4*64+64 + 64+1 + 64+1 + 1
     assert n_params([64]) == 320 + 65 + 65 + 1
     assert math.isclose(n_params([8, 8]), 40 + 72 + 9 + 9 + 1)
+
+
+def test_reads_while_the_driver_writes(tmp_path):
+    # The sweep keeps its ledger in WAL mode and commits per job; a report
+    # written meanwhile sees the committed runs and is not blocked.
+    from analysis.load import load
+
+    path = write_ledger(tmp_path, synthetic_grid(topologies=([8],)))
+    writer = sqlite3.connect(path)
+    writer.execute("PRAGMA journal_mode=WAL")
+    writer.execute("BEGIN IMMEDIATE")
+    writer.execute("UPDATE runs SET status = 'pending'")
+    try:
+        runs = load(tmp_path).runs
+    finally:
+        writer.rollback()
+        writer.close()
+    assert (runs["status"] == "ok").all() and len(runs) == 10
