@@ -137,12 +137,13 @@ def _dispatch(cfg: SweepConfig, ledger: Ledger, jobs: list[Job], sweep_dir: Path
         while queue or inflight:
             while queue and ex.free() > 0:
                 job = queue.popleft()
-                attempt = Attempt(job.job_id, 0, json.loads(json.dumps(job.spec)), cfg.runner)
+                attempt = Attempt(job.job_id, ledger.attempts_so_far(job.job_id) + 1,
+                                  json.loads(json.dumps(job.spec)), cfg.runner)
                 if cfg.checkpoints:
                     attempt.spec["checkpoint"] = str(sweep_dir / "checkpoints" / f"{job.job_id}.pt")
-                worker = ex.submit(attempt)
+                worker = ex.submit(attempt)  # fills in the attempt's device and threads
                 started = time.time()
-                attempt.attempt = ledger.start_attempt(job, attempt.spec, worker, started)
+                ledger.start_attempt(job, attempt.attempt, attempt.spec, worker, started)
                 tries[job.job_id] += 1
                 inflight[job.job_id] = (attempt.attempt, started)
                 log.info("start %s attempt %d on %s", job.job_id, attempt.attempt, worker)

@@ -51,9 +51,16 @@ class Job:
 
     @property
     def cost(self) -> float:
-        """Rough relative work, for longest-first dispatch: members x weights."""
+        """Rough relative work, for longest-first dispatch: members x weights x
+        the network type's cost per weight."""
         widths = [8, *self.topology, 8]
-        return len(self.seeds) * (sum(a * b for a, b in zip(widths, widths[1:])) + 1000)
+        weights = sum(a * b for a, b in zip(widths, widths[1:])) + 1000
+        return len(self.seeds) * weights * NET_COST.get(self.net, 1.0)
+
+
+NET_COST = {"snn": 2.0, "popsan": 3.0, "sg": 2.0, "lsg": 2.0}
+"""Per-weight cost relative to an ANN; SNN measured ~2x on this CPU (conf/experiment/quick.yaml).
+Only orders the dispatch; a wrong value costs a longer tail, never a wrong result."""
 
 
 def topology_label(topology) -> str:

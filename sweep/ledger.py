@@ -137,16 +137,21 @@ class Ledger:
 
     # ------------------------------------------------------------ jobs
 
-    def start_attempt(self, job: Job, spec: dict, worker: str, now: float) -> int:
-        """Mark a job running; returns its attempt number (1-based, over all invocations)."""
-        (attempt,) = self.con.execute(
-            "UPDATE jobs SET status = 'running', attempts = attempts + 1, started_at = ?, "
-            "finished_at = NULL, spec = ?, worker = ? WHERE job_id = ? RETURNING attempts",
-            (now, json.dumps(spec), worker, job.job_id)).fetchone()
+    def attempts_so_far(self, job_id: str) -> int:
+        """Attempts started for this job over all invocations."""
+        row = self.con.execute("SELECT attempts FROM jobs WHERE job_id = ?", (job_id,)).fetchone()
+        return row[0] if row else 0
+
+    def start_attempt(self, job: Job, attempt: int, spec: dict, worker: str, now: float) -> None:
+        """Mark a job running as attempt number ``attempt`` (1-based, over all
+        invocations), with the exact spec its worker received."""
+        self.con.execute(
+            "UPDATE jobs SET status = 'running', attempts = ?, started_at = ?, finished_at = NULL, "
+            "spec = ?, worker = ? WHERE job_id = ?",
+            (attempt, now, json.dumps(spec), worker, job.job_id))
         self.con.execute("INSERT OR REPLACE INTO attempts (job_id, attempt, started_at, worker) "
                          "VALUES (?, ?, ?, ?)", (job.job_id, attempt, now, worker))
         self.con.commit()
-        return attempt
 
     def finish_job(self, job: Job, attempt: int, results: list[dict], worker: str,
                    started: float, now: float) -> None:

@@ -25,8 +25,11 @@ class Attempt:
 
     job_id: str
     attempt: int
+    """1-based, counted over every invocation of the sweep."""
     spec: dict[str, Any]
+    """The RunSpec as a plain dict; the executor sets its device and threads."""
     runner: str
+    """"module:function" of the job callable (SweepConfig.runner)."""
 
 
 def execute(task: Attempt, on_update: Callable | None = None) -> tuple[list[dict], str]:

@@ -131,10 +131,16 @@ def test_driver_sigkill_then_rerun_has_every_run_once(tmp_path):
             except sqlite3.OperationalError:  # schema not there yet, or the writer holds the lock
                 pass
     assert driver.poll() is None, "the sweep finished before it could be killed"
+    pids = {int(w.split(":")[2]) for (w,) in query(tmp_path, "SELECT worker FROM attempts WHERE worker LIKE 'local:%'")}
+    assert pids
     driver.send_signal(signal.SIGKILL)
     driver.wait()
     done = dict(query(tmp_path, "SELECT run_id, finished_at FROM runs WHERE status = 'ok'"))
     assert 4 <= len(done) < 24
+    deadline = time.monotonic() + 10  # its workers die with it (PR_SET_PDEATHSIG)
+    while time.monotonic() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.1)
+    assert not any(_alive(p) for p in pids)
 
     rerun = subprocess.run(args, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert rerun.returncode == 0, rerun.stderr
@@ -144,3 +150,15 @@ def test_driver_sigkill_then_rerun_has_every_run_once(tmp_path):
     ok = query(tmp_path, "SELECT job_id, COUNT(*) FROM attempts WHERE outcome = 'ok' GROUP BY job_id")
     assert len(ok) == 24 and {n for _, n in ok} == {1}  # nothing ran twice to completion
     assert query(tmp_path, "SELECT COUNT(*) FROM attempts WHERE finished_at IS NULL") == [(0,)]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie is dead too: it only waits to be reaped by its (dead) parent's heir
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
+    except OSError:
+        return False
