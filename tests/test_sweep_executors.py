@@ -45,3 +45,46 @@ def test_submitit_local_executor(tmp_path):
 def test_ray_local_instance(tmp_path):
     con = _sweep(tmp_path, ["executor=ray", "executor.workers=2"])
     _check(con)
+
+
+def test_placement_splits_cores_and_gpus(monkeypatch):
+    """Threads = cores / workers on a CPU; with GPUs, jobs_per_gpu workers per
+    device and all seeds of a cell stacked in one job."""
+    import torch
+
+    from sweep import executors
+    from sweep.config import load
+    from sweep.expand import seeds_per_job
+
+    monkeypatch.setattr(executors, "cores", lambda: 16)
+    cpu = load(["+experiment=cartpole_grid"])
+    assert executors.placement(cpu, 1200) == executors.Placement(16, 1, ["cpu"] * 16)
+    assert executors.placement(cpu, 4) == executors.Placement(4, 4, ["cpu"] * 4)
+    assert seeds_per_job(cpu) == 1
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    gpu = load(["+experiment=ant_grid", "device=cuda", "executor.jobs_per_gpu=3"])
+    place = executors.placement(gpu, 60)
+    assert place.devices == ["cuda:0"] * 3 + ["cuda:1"] * 3 and place.threads == 16 // 6
+    assert seeds_per_job(gpu) == 20
+    ray = load(["+experiment=ant_grid", "device=cuda", "executor=ray", "executor.jobs_per_gpu=4"]) if HAS_RAY else None
+    if ray is not None:
+        assert executors.placement(ray, 60).devices == ["cuda"]
+
+
+@pytest.mark.slow
+def test_submitit_job_killed_is_retried(tmp_path):
+    """A Slurm job whose process is SIGKILLed (as by the OOM killer or a node
+    failure) is a dead worker: retried, and the sweep completes."""
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    folder = tmp_path / "sweep"
+    code = main(["+experiment=smoke", "grid.topologies=[[4],[8]]", "seeds=1", "report=false",
+                 "runner=tests.sweep_runners:die_once", f"+task.options.marker_dir={marks}",
+                 "+task.options.fail_net=snn", "+task.options.fail_width=8", f"results_dir={folder}",
+                 "executor=slurm", "executor.cluster=local", "executor.workers=2"])
+    assert code == 0
+    con = sqlite3.connect(folder / "ledger.sqlite")
+    assert con.execute("SELECT attempt, outcome FROM attempts WHERE job_id = 'cartpole.snn.8.s0' "
+                       "ORDER BY attempt").fetchall() == [(1, "worker_died"), (2, "ok")]
