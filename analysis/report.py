@@ -70,8 +70,21 @@ class _Builder:
     def __init__(self, out_dir: Path):
         self.out_dir = out_dir
         self.blocks: list[Block] = []
+        self.written: set[Path] = set()
         (out_dir / "figures").mkdir(parents=True, exist_ok=True)
         (out_dir / "tables").mkdir(parents=True, exist_ok=True)
+
+    def write(self, path: Path, text: str):
+        path.write_text(text)
+        self.written.add(path)
+
+    def remove_stale(self):
+        """Delete figures and tables an earlier report left that this one did
+        not write (e.g. of a task since dropped), so the folder matches the report."""
+        for sub, suffixes in (("figures", {".png", ".svg"}), ("tables", {".tex"})):
+            for path in (self.out_dir / sub).iterdir():
+                if path.suffix in suffixes and path not in self.written:
+                    path.unlink()
 
     def heading(self, text: str, level: int = 2):
         self.blocks.append(Block("heading", text, level=level))
@@ -84,8 +97,8 @@ class _Builder:
 
     def table(self, df: pd.DataFrame, name: str, caption: str, digits=2):
         name = _slug(name)
-        (self.out_dir / "tables" / f"{name}.tex").write_text(
-            tables.to_latex(df, caption=caption, label=f"tab:{name}", digits=digits))
+        self.write(self.out_dir / "tables" / f"{name}.tex",
+                   tables.to_latex(df, caption=caption, label=f"tab:{name}", digits=digits))
         self.blocks.append(Block("table", caption, df=df, digits=digits, name=name))
 
     def figure(self, fig: Figure, name: str, caption: str):
@@ -95,6 +108,7 @@ class _Builder:
         with matplotlib.rc_context({"svg.hashsalt": "analysis"}):
             fig.savefig(png_path, dpi=PNG_DPI, metadata={"Software": None})
             fig.savefig(self.out_dir / "figures" / f"{name}.svg", metadata={"Date": None})
+        self.written |= {png_path, png_path.with_suffix(".svg")}
         self.blocks.append(Block("figure", caption, name=name, png=png_path.read_bytes()))
 
 
@@ -263,7 +277,7 @@ def _runtime(b: _Builder, sweep: Sweep):
     b.para("Seconds per run, mean and std over the runs of each architecture (all nets of a "
            "task pooled); runs of one job share its timing. The paper's numbers were measured "
            "on a GPU with Isaac Gym (Cartpole, Ant) and MuJoCo (Ant-v4).")
-    (b.out_dir / "tables" / "runtime.tex").write_text(tables.to_latex(
+    b.write(b.out_dir / "tables" / "runtime.tex", tables.to_latex(
         rt, caption="Runtime of the experiments (s), ours and the paper's (Table 2 layout)",
         label="tab:runtime"))
     b.para("All tasks in the layout of the paper's Table 2: `tables/runtime.tex`.")
@@ -391,8 +405,9 @@ def write_report(sweep_dir: Path | str | Sequence[Path | str],
 
     ``sweep_dir``: a sweep folder (holding ``ledger.sqlite``), a ledger file,
     or a list of them. ``out_dir``: default the (first) sweep folder. Also
-    writes ``figures/*.png|svg`` and ``tables/*.tex`` there. Returns the path of
-    ``report.html``.
+    writes ``figures/*.png|svg`` and ``tables/*.tex`` there, removing the
+    ones an earlier report left that this one did not write. Returns the path
+    of ``report.html``.
     """
     sources = [sweep_dir] if isinstance(sweep_dir, (str, Path)) else list(sweep_dir)
     sweep = load(sources)
@@ -415,6 +430,7 @@ def write_report(sweep_dir: Path | str | Sequence[Path | str],
     _provenance(b, sweep)
     _methods(b)
 
+    b.remove_stale()
     (out_dir / "report.md").write_text(_render_md(b.blocks))
     html_path = out_dir / "report.html"
     html_path.write_text(_render_html(b.blocks, f"Sweep report: {names}"))

@@ -125,7 +125,12 @@ def test_report_is_deterministic(tmp_path):
 
 def test_cartpole_only_sweep(tmp_path):
     write_ledger(tmp_path, synthetic_grid("cartpole", topologies=([8], [8, 8])))
+    (tmp_path / "figures").mkdir()
+    (tmp_path / "figures" / "tracking_loss_vs_params.png").write_bytes(b"stale")
+    (tmp_path / "figures" / "notes.txt").write_text("not ours")
     md = (report.write_report(tmp_path).with_suffix(".md")).read_text()
+    assert not (tmp_path / "figures" / "tracking_loss_vs_params.png").exists()
+    assert (tmp_path / "figures" / "notes.txt").exists()
     assert "## Cartpole" in md
     assert "Ant" not in md.replace("Ant-v4", "") or "## Ant" not in md
     assert "## Multimodal tracking" not in md and "popsan" not in md.lower()
