@@ -10,6 +10,7 @@ defaults:
   - popsan: default
   - grid: paper
   - executor: local
+  - search: default      # off unless search.enabled (sweep/search.py)
   - _self_
 
 name: ${task.name}

@@ -27,10 +27,12 @@ from runners.spec import RESETS, SURROGATES, PopSANConfig, PPOConfig, SNNConfig
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 """The YAML tree (conf/config.yaml and its groups)."""
 
-GROUPS = ("task", "ppo", "snn", "popsan", "grid", "executor", "experiment")
+GROUPS = ("task", "ppo", "snn", "popsan", "grid", "executor", "search", "experiment")
 """Config groups: a directory of conf/ each; `GROUP=OPTION` picks a file."""
 
 EXECUTORS = ("local", "ray", "slurm")
+SAMPLERS = ("tpe", "random")
+PRUNERS = ("median", "threshold", "none")
 SUBMITIT_CLUSTERS = ("slurm", "local", "debug")
 
 
@@ -91,6 +93,49 @@ class ExecutorConfig:
 
 
 @dataclass
+class SearchConfig:
+    """An Optuna study instead of the grid (conf/search/, sweep/search.py): one
+    job per trial, ``seeds`` seeds stacked in it, the objective the median of
+    their evaluation returns. Ranges are [low, high], both included."""
+
+    enabled: bool = False
+    """Run the study (``+experiment=cartpole_search``) instead of ``grid``."""
+    study: str = ""
+    """Study name in SWEEP/optuna.journal; "" = the sweep's ``name``."""
+    n_trials: int = 50
+    """Trials in the study in total, over every invocation (a rerun adds the
+    missing ones); >= 1. Not part of the settings a rerun must match."""
+    sampler: str = "tpe"
+    """tpe (Optuna's TPESampler, constant liar with parallel trials) | random."""
+    seed: int = 0
+    """Sampler seed; a rerun offsets it by the trials already in the study."""
+    startup_trials: int = 10
+    """tpe: random trials before TPE models the results (n_startup_trials); >= 0."""
+    pruner: str = "median"
+    """median (MedianPruner) | threshold (ThresholdPruner, prune_below) | none."""
+    pruner_startup_trials: int = 5
+    """median: complete trials before any trial is pruned; >= 0."""
+    pruner_warmup_updates: int = 10
+    """PPO updates a trial runs before it may be pruned (n_warmup_steps); >= 0."""
+    prune_below: float = 0.0
+    """threshold: prune a trial whose median training return falls below this."""
+    nets: list[str] = field(default_factory=lambda: ["ann", "snn"])
+    """Network types to choose from; a subset of task.nets."""
+    layers: list[int] = field(default_factory=lambda: [1, 4])
+    """Hidden layers, integer range; every layer has the same width (as the paper's grid)."""
+    widths: list[int] = field(default_factory=lambda: [2, 2048])
+    """Neurons per hidden layer, integer range on a log scale; low >= 1."""
+    decay: list[float] = field(default_factory=lambda: [0.0, 0.95])
+    """snn: membrane decay per tick, within [0, 1) (Table 1 uses 0.2)."""
+    threshold: list[float] = field(default_factory=lambda: [0.05, 2.0])
+    """snn: firing threshold, log scale; low > 0 (Table 1 uses 0.5)."""
+    surrogates: list[str] = field(default_factory=lambda: list(SURROGATES))
+    """snn: surrogate functions to choose from (rectangular | polynomial | sigmoid | gaussian)."""
+    surrogate_width: list[float] = field(default_factory=lambda: [0.05, 2.0])
+    """snn: surrogate peak width, log scale; low > 0 (Table 1 uses 0.5)."""
+
+
+@dataclass
 class SweepConfig:
     """One sweep: a grid of training runs, where they run and where results go."""
 
@@ -108,6 +153,7 @@ class SweepConfig:
     snn: SNNConfig = field(default_factory=SNNConfig)
     popsan: PopSANConfig = field(default_factory=PopSANConfig)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+    search: SearchConfig = field(default_factory=SearchConfig)
     device: str = "cpu"
     """cpu | cuda | cuda:N: where networks and torch environments live."""
     max_attempts: int = 3
@@ -228,6 +274,39 @@ def validate(c: SweepConfig) -> None:
         except ImportError as e:
             raise ConfigError(f"executor: ray is not installed ({e}); allowed here: local, slurm") from e
     resolve_runner(c.runner)
+    if c.search.enabled:
+        _validate_search(c)
+
+
+def _validate_search(c: SweepConfig) -> None:
+    s = c.search
+    if c.task.name == "tracking":
+        raise ConfigError("search.enabled: the tracking task has no returns to optimise; "
+                          "allowed: an RL task (cartpole, ant, ant_v4)")
+    _at_least("search.n_trials", s.n_trials, 1)
+    _at_least("search.startup_trials", s.startup_trials, 0)
+    _at_least("search.pruner_startup_trials", s.pruner_startup_trials, 0)
+    _at_least("search.pruner_warmup_updates", s.pruner_warmup_updates, 0)
+    if s.sampler not in SAMPLERS:
+        _bad("search.sampler", repr(s.sampler), SAMPLERS)
+    if s.pruner not in PRUNERS:
+        _bad("search.pruner", repr(s.pruner), PRUNERS)
+    if not s.nets or len(set(s.nets)) != len(s.nets):
+        raise ConfigError(f"search.nets: {s.nets}; allowed: distinct entries of {', '.join(c.task.nets)}")
+    for net in s.nets:
+        if net not in c.task.nets:
+            _bad("search.nets", f"'{net}' (task {c.task.name})", c.task.nets)
+    if not s.surrogates or any(f not in SURROGATES for f in s.surrogates):
+        raise ConfigError(f"search.surrogates: {s.surrogates}; allowed: a list of {', '.join(SURROGATES)}")
+    ranges = {"layers": (lambda lo, hi: lo >= 1, "low >= 1"),
+              "widths": (lambda lo, hi: lo >= 1, "low >= 1"),
+              "decay": (lambda lo, hi: lo >= 0 and hi < 1, "within [0, 1)"),
+              "threshold": (lambda lo, hi: lo > 0, "low > 0"),
+              "surrogate_width": (lambda lo, hi: lo > 0, "low > 0")}
+    for key, (ok, rule) in ranges.items():
+        r = list(getattr(s, key))
+        if len(r) != 2 or r[0] > r[1] or not ok(*r):
+            raise ConfigError(f"search.{key}: {r}; allowed: [low, high], low <= high, {rule}")
 
 
 def resolve_runner(path: str):

@@ -1,0 +1,14 @@
+# @package _global_
+# Optuna search for the best Cartpole net (issue 8): net type, depth, width and
+# the SNN's neuron parameters, TPE + median pruning, one job per trial with
+# 3 seeds stacked, objective = median evaluation return. PPO as
+# ppo/cartpole.yaml (the paper's budget, 100 updates). Rerun the same command
+# to resume (it adds trials up to search.n_trials).
+defaults:
+  - override /task: cartpole
+
+name: cartpole_search
+seeds: 3                  # seeds per trial, stacked in its job
+search:
+  enabled: true
+  n_trials: 50
