@@ -12,7 +12,8 @@ Rows (env-steps per second, one env-step = one control step of one env):
   gym Async(2)    gymnasium AsyncVectorEnv of 2 Ant-v4, one per core (ant_v4 only)
 
 and the ratios the issue targets: ours / best Gymnasium vector env (>= 2.5x)
-and ours / physics limit (>= 85%). Each row is the best of ``--repeats`` runs
+and ours / physics limit (>= 85%). Rows run interleaved, one of each per round,
+and each row reports its best of ``--repeats`` rounds
 (the machine is shared: the load average is printed before and after).
 
     python bench/bench_ant_env.py                 # ant_v4, 4096 envs, 2 threads
@@ -40,26 +41,28 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 from runners.envs import ant, ant_v4  # noqa: E402
 
 
-CPU_RATE: dict[str, float] = {}
-"""Row -> env-steps per CPU-second of this process (all its threads) in the
-best run: a load-independent view of the cost, printed beside the wall rate."""
-
-
-def best_rate(fn, work: int, repeats: int, row: str | None = None) -> float:
-    """work units / best wall time of fn() over `repeats` runs."""
-    best, best_cpu = float("inf"), float("inf")
+def interleaved(rows: dict, repeats: int) -> tuple[dict[str, float], dict[str, float]]:
+    """rows: name -> (fn, work). Runs every row once per round, `repeats` rounds,
+    so drifting load from other processes hits all rows alike. Returns
+    (wall rate, CPU rate) per row from its fastest round: work per wall second,
+    and work per CPU-second of this process (all its threads; a load-independent
+    view of the cost; meaningless for subprocess envs)."""
+    best = {k: (float("inf"), float("inf")) for k in rows}
     for _ in range(repeats):
-        c0, t0 = time.process_time(), time.perf_counter()
-        fn()
-        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        if wall < best:
-            best, best_cpu = wall, cpu
-    if row is not None:
-        CPU_RATE[row] = work / max(best_cpu, 1e-9)
-    return work / best
+        for k, (fn, _) in rows.items():
+            c0, t0 = time.process_time(), time.perf_counter()
+            fn()
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            if wall < best[k][0]:
+                best[k] = (wall, cpu)
+    wall = {k: rows[k][1] / best[k][0] for k in rows}
+    cpu = {k: rows[k][1] / max(best[k][1], 1e-9) for k in rows}
+    return wall, cpu
 
 
-def bench_ours(mod, envs, steps, threads, repeats, policy=None):
+def ours(mod, envs, steps, threads, policy=None):
+    """(env, fn): `steps` control steps of our env with random actions, and
+    with the policy's inference in the loop when one is given."""
     env = mod.make([0], envs, "cpu", nthread=threads)
     obs = env.reset()
     g = torch.Generator().manual_seed(0)
@@ -78,11 +81,10 @@ def bench_ours(mod, envs, steps, threads, repeats, policy=None):
                 state = state * ~(term | trunc)[..., None]
 
     env.step(actions[0])  # warm-up
-    row = "ours" if policy is None else "ours+SNN[64]"
-    return best_rate(run, envs * steps, repeats, row), env
+    return env, run
 
 
-def bench_batch(env, steps, repeats):
+def bare_batch(env, steps):
     """The same Batch as our env, stepped bare: physics plus its own copy-out."""
     sim = env.sim
     ctrl = np.random.default_rng(0).uniform(-1, 1, (sim.nsim, env.model.nu))
@@ -92,7 +94,7 @@ def bench_batch(env, steps, repeats):
             sim._ctrl[:] = ctrl
             sim.batch.step(nstep=sim.nstep)
 
-    return best_rate(run, sim.nsim * steps, repeats, "batch.step")
+    return run
 
 
 def _states(env):
@@ -108,27 +110,28 @@ def _states(env):
     return out
 
 
-def bench_rollout(env, steps, threads, repeats):
-    """(one call per control step, one open-loop call) rates with mujoco.rollout."""
+def with_rollout(env, steps, threads, r: rollout.Rollout):
+    """(one call per control step, one open-loop call) with mujoco.rollout,
+    from the env's current states."""
     m, n, nstep = env.model, env.sim.nsim, env.sim.nstep
     datas = [mujoco.MjData(m) for _ in range(threads)]
     x0 = _states(env)
     ctrl = np.random.default_rng(0).uniform(-1, 1, (n, steps * nstep, m.nu))
-    with rollout.Rollout(nthread=threads) as r:
-        def per_step():
-            x = x0
-            for t in range(steps):
-                st, _ = r.rollout(m, datas, x, ctrl[:, t * nstep:(t + 1) * nstep], nstep=nstep)
-                x = st[:, -1]
 
-        def open_loop():
-            r.rollout(m, datas, x0, ctrl, nstep=steps * nstep)
+    def per_step():
+        x = x0
+        for t in range(steps):
+            st, _ = r.rollout(m, datas, x, ctrl[:, t * nstep:(t + 1) * nstep], nstep=nstep)
+            x = st[:, -1]
 
-        return (best_rate(per_step, n * steps, repeats, "rollout/step"),
-                best_rate(open_loop, n * steps, repeats, "physics limit"))
+    def open_loop():
+        r.rollout(m, datas, x0, ctrl, nstep=steps * nstep)
+
+    return per_step, open_loop
 
 
-def bench_gymnasium(kind: str, n: int, steps: int, repeats: int) -> float:
+def gymnasium_vec(kind: str, n: int, steps: int):
+    """(vec env, fn): `steps` steps of a gymnasium vector env of n Ant-v4."""
     import gymnasium as gym
 
     with warnings.catch_warnings():
@@ -137,16 +140,13 @@ def bench_gymnasium(kind: str, n: int, steps: int, repeats: int) -> float:
         vec = (gym.vector.SyncVectorEnv(fns) if kind == "sync"
                else gym.vector.AsyncVectorEnv(fns, context="fork"))
         vec.reset(seed=0)
-        rng = np.random.default_rng(0)
-        acts = rng.uniform(-1, 1, (steps, n, 8))
+    acts = np.random.default_rng(0).uniform(-1, 1, (steps, n, 8))
 
-        def run():
-            for a in acts:
-                vec.step(a)
+    def run():
+        for a in acts:
+            vec.step(a)
 
-        rate = best_rate(run, n * steps, repeats, "gym Sync(64)" if kind == "sync" else None)
-        vec.close()
-    return rate
+    return vec, run
 
 
 def main(argv=None):
@@ -164,24 +164,33 @@ def main(argv=None):
     print(f"task {args.task}, {args.envs} envs, {args.threads} threads, {args.steps} steps x "
           f"best of {args.repeats}; load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
 
-    rows = {}
-    rows["ours"], env = bench_ours(mod, args.envs, args.steps, args.threads, args.repeats)
-    rows["batch.step"] = bench_batch(env, args.steps, args.repeats)
-    rows["rollout/step"], rows["physics limit"] = bench_rollout(env, args.steps, args.threads, args.repeats)
+    work = args.envs * args.steps
+    env, run_ours = ours(mod, args.envs, args.steps, args.threads)
+    r = rollout.Rollout(nthread=args.threads)
+    per_step, open_loop = with_rollout(env, args.steps, args.threads, r)
+    timed = {"ours": (run_ours, work), "batch.step": (bare_batch(env, args.steps), work),
+             "rollout/step": (per_step, work), "physics limit": (open_loop, work)}
     if not args.no_policy:
-        from runners.networks import build_model
         from runners.envs.base import member_generators
+        from runners.networks import build_model
 
         snn = build_model("snn", 1, env.obs_dim, env.act_dim, [64], member_generators([0], "cpu", 2))
-        rows["ours+SNN[64]"], _ = bench_ours(mod, args.envs, args.steps, args.threads,
-                                             args.repeats, policy=snn)
+        timed["ours+SNN[64]"] = (ours(mod, args.envs, args.steps, args.threads, policy=snn)[1], work)
+    vecs = []
     if args.task == "ant_v4":
-        rows["gym Sync(64)"] = bench_gymnasium("sync", 64, max(args.steps, 20), args.repeats)
-        rows["gym Async(2)"] = bench_gymnasium("async", 2, 300, args.repeats)
+        gym_steps = {"sync": max(args.steps, 20), "async": 300}
+        for kind, n, name in (("sync", 64, "gym Sync(64)"), ("async", 2, "gym Async(2)")):
+            vec, fn = gymnasium_vec(kind, n, gym_steps[kind])
+            vecs.append(vec)
+            timed[name] = (fn, n * gym_steps[kind])
+    rows, cpu_rates = interleaved(timed, args.repeats)
+    for vec in vecs:
+        vec.close()
+    r.close()
 
     print(f"  {'row':<16} {'env-steps/s':>12} {'per CPU-s':>10}")
     for k, v in rows.items():
-        cpu = f"{CPU_RATE[k]:>10,.0f}" if k in CPU_RATE else f"{'n/a':>10}"
+        cpu = f"{cpu_rates[k]:>10,.0f}" if "Async" not in k else f"{'n/a':>10}"
         print(f"  {k:<16} {v:>12,.0f} {cpu}")
     limit = rows["physics limit"]
     print(f"  ours / physics limit          {rows['ours'] / limit:6.1%}   (target >= 85%)")
