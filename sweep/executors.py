@@ -239,9 +239,27 @@ def _exit_text(code: int | None) -> str:
     return f"exited with code {code}"
 
 
-# ---------------------------------------------------------------- ray
+# ---------------------------------------------------------------- ray, slurm
 
-class RayExecutor:
+class _Remote:
+    """What the cluster executors share: a fixed number of attempts in flight,
+    one device kind and thread count for all of them."""
+
+    def __init__(self, place: Placement, capacity: int):
+        self.threads = place.threads
+        self.device = place.devices[0]
+        self.capacity = capacity
+        self.inflight: dict[Any, Any] = {}
+
+    def free(self) -> int:
+        return self.capacity - len(self.inflight)
+
+    def _place(self, attempt: Attempt) -> None:
+        attempt.spec["device"] = self.device
+        attempt.spec["threads"] = self.threads
+
+
+class RayExecutor(_Remote):
     """Ray tasks on a local instance or an existing cluster. Ray's own retries
     are off (max_retries=0): the driver's retry rules apply to every executor."""
 
@@ -256,21 +274,15 @@ class RayExecutor:
         if not ray.is_initialized():
             ray.init(address=ex.address or None, include_dashboard=False, log_to_driver=False,
                      runtime_env={"env_vars": env}, logging_level=logging.WARNING)
-        self.threads = place.threads
-        self.device = place.devices[0]
+        super().__init__(place, place.workers or max(
+            1, int(ray.cluster_resources().get("CPU", 1) // place.threads)))
         gpu = 1.0 / ex.jobs_per_gpu if self.device == "cuda" else 0
         self.remote = ray.remote(_ray_execute).options(num_cpus=place.threads, num_gpus=gpu,
                                                        max_retries=0, retry_exceptions=False)
-        self.capacity = place.workers or max(1, int(ray.cluster_resources().get("CPU", 1) // place.threads))
         self.poll_seconds = ex.poll_seconds or 0.5
-        self.inflight: dict[Any, str] = {}
-
-    def free(self) -> int:
-        return self.capacity - len(self.inflight)
 
     def submit(self, attempt: Attempt) -> str:
-        attempt.spec["device"] = self.device
-        attempt.spec["threads"] = self.threads
+        self._place(attempt)
         self.inflight[self.remote.remote(attempt)] = attempt.job_id
         return "ray"
 
@@ -310,9 +322,7 @@ def _event(job_id: str, outcome: tuple, worker: str) -> Event:
     return Event("error", job_id, error=outcome[1], worker=worker)
 
 
-# ---------------------------------------------------------------- slurm
-
-class SubmititExecutor:
+class SubmititExecutor(_Remote):
     """Slurm jobs through submitit (cluster=local: subprocesses on this machine,
     the same code path, used by the tests)."""
 
@@ -330,18 +340,11 @@ class SubmititExecutor:
             params["slurm_partition"] = ex.partition
         params.update({f"slurm_{k}": v for k, v in ex.slurm.items()})
         self.executor.update_parameters(**params)
-        self.threads = place.threads
-        self.device = place.devices[0]
-        self.capacity = place.workers or 64
+        super().__init__(place, place.workers or 64)
         self.poll_seconds = ex.poll_seconds or (0.5 if ex.cluster != "slurm" else 30.0)
-        self.inflight: dict[str, Any] = {}
-
-    def free(self) -> int:
-        return self.capacity - len(self.inflight)
 
     def submit(self, attempt: Attempt) -> str:
-        attempt.spec["device"] = self.device
-        attempt.spec["threads"] = self.threads
+        self._place(attempt)
         job = self.executor.submit(execute_captured, attempt)
         self.inflight[attempt.job_id] = job
         return f"submitit:{job.job_id}"
