@@ -105,7 +105,9 @@ class MujocoEnv:
     def set_state(self, qpos: torch.Tensor, qvel: torch.Tensor,
                   mask: torch.Tensor | None = None) -> torch.Tensor:
         """Start new episodes from given states: qpos [M, N, nq], qvel [M, N, nv]
-        (rows where mask [M, N] is true, default all). Returns obs [M, N, D]."""
+        (rows where mask [M, N] is true, default all), as Gymnasium's
+        reset + set_state does (fresh data, then mj_forward). Returns obs
+        [M, N, D], valid in the masked rows."""
         dev = self.sim.device
         if mask is None:
             mask = torch.ones(self.members, self.envs, dtype=torch.bool, device=dev)
