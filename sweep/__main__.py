@@ -7,6 +7,16 @@ Overrides use Hydra's syntax: ``task=ant``, ``seeds=5``,
 ``max_attempts=2``, ``results_dir=PATH``, ``dry_run=true``, ``report=false``.
 ``--cfg`` prints the composed config and exits.
 
+Experiments (conf/experiment/, each a ``# @package _global_`` delta):
+``cartpole_grid``, ``ant_grid``, ``tracking_grid`` (the paper's grids, 30
+topologies x 20 seeds x 2 network types = 1200 runs each); ``quick`` (a
+reduced Cartpole grid for a 2-core CPU, 36 runs, ending in the full report);
+``smoke`` (a few tiny runs, seconds); ``antv4_popsan`` is added by the PopSAN
+issue.
+
+The sweep folder (``results/NAME``, or ``results_dir``) holds ledger.sqlite
+(docs/ledger.md), sweep.log and the report. The same command again resumes.
+
 Hydra's compose API is used rather than ``@hydra.main`` so that nothing is
 written (no outputs/ folder) before the config is valid. Exit codes: 0 all
 runs have results, 1 some failed, 2 bad config or sweep folder in use,
