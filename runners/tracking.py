@@ -58,7 +58,7 @@ from .envs.base import member_generators
 from .networks import LIF, StackedLinear
 from .optim import MemberAdam
 from .run import _finite_or_none, _sync
-from .spec import RunSpec, SNNConfig
+from .spec import RunSpec, SNNConfig, _from_dict
 
 NETS = ("sg", "lsg")
 INIT_SALT = 2  # network-init stream of a member, as in runners/run.py
@@ -100,11 +100,7 @@ class TrackingOptions:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "TrackingOptions":
         """Unknown keys raise, so a typo in a config is not silently ignored."""
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise KeyError(f"unknown tracking option '{unknown[0]}'; allowed: {', '.join(sorted(names))}")
-        return cls(**d)
+        return _from_dict(cls, d, "task_options.")
 
 
 def make_signals(n: int, length: int, generator: torch.Generator, sinusoids: int = 16,

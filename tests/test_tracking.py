@@ -60,7 +60,7 @@ def test_dataset_default_sizes_and_seeding():
 
 
 def test_unknown_option_raises():
-    with pytest.raises(KeyError, match="epoch"):
+    with pytest.raises(KeyError, match="task_options.epoch"):
         TrackingOptions.from_dict({"epoch": 3})
 
 
