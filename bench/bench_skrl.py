@@ -272,7 +272,9 @@ def main() -> None:
     mean_r = statistics.mean(rets("ours")) / statistics.mean(rets("skrl"))
     med_r = statistics.median(rets("ours")) / statistics.median(rets("skrl"))
     print(f"ratio ours/skrl eval return: median {med_r:.3f}, mean {mean_r:.3f}; within 5%: "
-          f"median {'yes' if abs(med_r - 1) <= 0.05 else 'NO'}, mean {'yes' if abs(mean_r - 1) <= 0.05 else 'NO'}")
+          f"median {'yes' if abs(med_r - 1) <= 0.05 else 'NO'}, mean {'yes' if abs(mean_r - 1) <= 0.05 else 'NO'}"
+          + (f" (only {args.seeds} seeds: a seed that fails, as some do with either library, decides it)"
+             if args.seeds < 5 else ""))
     if args.check_seed >= 0:
         worst, lr_differs = check_same_update(args.check_seed, cfg)
         print(f"same-update check (seed {args.check_seed}, {cfg.updates} teacher-forced updates on our rollouts): "

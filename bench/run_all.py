@@ -12,12 +12,17 @@ report says so and lists them); without it each runs with its defaults, which
 on this 2-core machine takes hours (the grid cost alone trains 60 full runs).
 
     python bench/run_all.py [--quick] [--only bench_skrl.py ...] [--timeout S] [--out BENCHMARKS.md]
+    python bench/run_all.py --render    # rewrite BENCHMARKS.md from the last run's saved output
+
+The raw output of the last run is kept in results/benchmarks/run_all.json
+(ignored by git), so the report can be re-rendered without rerunning.
 """
 from __future__ import annotations
 
 import argparse
 import ast
 import importlib.metadata
+import json
 import os
 import platform
 import re
@@ -40,11 +45,12 @@ QUICK: dict[str, list[str]] = {
     "bench_ant_env.py": ["--envs", "512", "--steps", "5", "--repeats", "1"],
     "bench_ant_learning.py": ["--envs", "64", "--eval-envs", "8", "--updates", "2"],
     "bench_tracking.py": ["--members", "4", "--samples", "100", "--skip-grid"],
-    "bench_skrl.py": ["--quick"],
+    "bench_skrl.py": [],  # the full 5-seed comparison: minutes, and returns need the seeds
     "bench_grid_cost.py": ["--quick"],
 }
 ORDER = list(QUICK)  # scripts run in this order, then any others by name
 TIMEOUT_QUICK, TIMEOUT_FULL = 900, 6 * 3600
+RAW = ROOT / "results" / "benchmarks" / "run_all.json"
 PACKAGES = ("torch", "numpy", "gymnasium", "mujoco", "skrl", "snntorch", "hydra-core")
 
 
@@ -140,7 +146,8 @@ def as_markdown(stdout: str) -> str:
     return "\n\n".join(blocks)
 
 
-def report(results: list[tuple[Path, list[str], dict]], quick: bool, started: str, machine: str) -> str:
+def report(results: list[tuple[Path, list[str], dict]], quick: bool, started: str, machine: str,
+           header: dict[str, str]) -> str:
     mode = ("quick: each script with the reduced options shown (figures from short runs; ratios are "
             "the meaningful part)" if quick else "full: each script with its default options")
     lines = [
@@ -153,8 +160,8 @@ def report(results: list[tuple[Path, list[str], dict]], quick: bool, started: st
         "",
         f"- date: {started}",
         f"- machine: {machine}",
-        f"- versions: {versions()}",
-        f"- commit: {commit()}",
+        f"- versions: {header['versions']}",
+        f"- commit: {header['commit']}",
         f"- mode: {mode}",
         "",
         "## Summary",
@@ -185,21 +192,34 @@ def main() -> int:
     ap.add_argument("--only", nargs="+", default=[], metavar="SCRIPT", help="run only these bench_*.py files")
     ap.add_argument("--timeout", type=float, default=0, help="seconds per script (default 900 quick, 6 h full)")
     ap.add_argument("--out", default=str(ROOT / "BENCHMARKS.md"))
+    ap.add_argument("--render", action="store_true", help="only rewrite --out from the last run's saved output")
     args = ap.parse_args()
+    if args.render:
+        raw = json.loads(RAW.read_text())
+        results = [(BENCH / r["script"], r["args"], r) for r in raw["results"]]
+        Path(args.out).write_text(report(results, raw["quick"], raw["started"], raw["machine"], raw["header"]))
+        print(f"run_all: wrote {args.out} from {RAW}")
+        return 0
     from bench.common import machine_line
 
     timeout = args.timeout or (TIMEOUT_QUICK if args.quick else TIMEOUT_FULL)
     started = time.strftime("%Y-%m-%d %H:%M %Z")
     # The scripts set their own threads and print them; the header keeps the rest.
     machine = re.sub(r" (threads|load\(1m\))=\S+| date=.*$", "", machine_line(threads=1)).removeprefix("machine: ")
+    header = {"versions": versions(), "commit": commit()}
     results = []
+    RAW.parent.mkdir(parents=True, exist_ok=True)
     for path in scripts(args.only):
         opts = QUICK.get(path.name, []) if args.quick else []
         print(f"run_all: {path.name} {' '.join(opts)} (timeout {timeout:.0f} s)", flush=True)
         r = run(path, opts, timeout)
         print(f"run_all: {path.name}: {r['status']}, {r['wall']:.0f} s", flush=True)
         results.append((path, opts, r))
-        Path(args.out).write_text(report(results, args.quick, started, machine))  # partial report as we go
+        # Partial report and raw output as we go: a later timeout loses nothing.
+        RAW.write_text(json.dumps({"quick": args.quick, "started": started, "machine": machine, "header": header,
+                                   "results": [{"script": p.name, "args": a, **x} for p, a, x in results]},
+                                  indent=1))
+        Path(args.out).write_text(report(results, args.quick, started, machine, header))
     print(f"run_all: wrote {args.out}")
     return 0 if all(r["rc"] == 0 for _, _, r in results) else 1
 
