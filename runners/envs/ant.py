@@ -54,7 +54,7 @@ from dataclasses import dataclass
 import mujoco
 import torch
 
-from .mujoco_env import MujocoEnv
+from .mujoco_env import MujocoEnv, parse_options
 
 ASSET = os.path.join(os.path.dirname(__file__), "assets", "nv_ant.xml")
 
@@ -176,18 +176,15 @@ class Ant(MujocoEnv):
     act_dim = 8
     salt = 43
 
-    def __init__(self, seeds: list[int], envs: int, device="cpu", backend: str = "cpu",
-                 nthread: int = 0, dtype: torch.dtype = torch.float32,
-                 max_episode_steps: int | None = None, warp_device: str | None = None,
-                 nconmax: int | None = None, njmax: int | None = None,
-                 params: AntParams | None = None):
+    def __init__(self, seeds: list[int], envs: int, device="cpu",
+                 max_episode_steps: int | None = None, params: AntParams | None = None,
+                 **backend_options):
         self.p = p = params or AntParams()
         model = mujoco.MjModel.from_xml_path(ASSET)
         # The MJCF's timestep is the substep; keep it consistent with the params.
         model.opt.timestep = p.dt / p.substeps
         super().__init__(model, seeds, envs, device, p.substeps,
-                         max_episode_steps or p.max_episode_steps, backend, nthread, dtype,
-                         warp_device, nconmax, njmax)
+                         max_episode_steps or p.max_episode_steps, **backend_options)
         dev, fdt = self.sim.device, self.sim.dtype
         hinge = model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE
         rng = torch.as_tensor(model.jnt_range[hinge], dtype=fdt, device=dev)
@@ -231,11 +228,9 @@ class Ant(MujocoEnv):
 
 
 def make(seeds: list[int], envs: int, device="cpu", **options) -> Ant:
-    """Task factory (runners.tasks). Options: backend (cpu|warp), nthread (CPU
-    threads, 0 = all cores), dtype, max_episode_steps, warp_device, nconmax, njmax."""
-    if isinstance(options.get("dtype"), str):
-        options["dtype"] = getattr(torch, options["dtype"])
-    return Ant(seeds, envs, device, **options)
+    """Task factory (runners.tasks). Options: max_episode_steps and the backend
+    options of :class:`MujocoEnv` (backend, nthread, dtype, warp_device, ...)."""
+    return Ant(seeds, envs, device, **parse_options(options))
 
 
 make_env = make

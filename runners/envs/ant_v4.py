@@ -29,7 +29,7 @@ import os
 import mujoco
 import torch
 
-from .mujoco_env import MujocoEnv
+from .mujoco_env import MujocoEnv, parse_options
 
 FRAME_SKIP = 5
 CTRL_COST_WEIGHT = 0.5
@@ -77,13 +77,11 @@ class AntV4(MujocoEnv):
     act_dim = 8
     salt = 41
 
-    def __init__(self, seeds: list[int], envs: int, device="cpu", backend: str = "cpu",
-                 nthread: int = 0, dtype: torch.dtype = torch.float32,
-                 max_episode_steps: int = MAX_EPISODE_STEPS, warp_device: str | None = None,
-                 nconmax: int | None = None, njmax: int | None = None):
+    def __init__(self, seeds: list[int], envs: int, device="cpu",
+                 max_episode_steps: int = MAX_EPISODE_STEPS, **backend_options):
         model = mujoco.MjModel.from_xml_path(gymnasium_ant_xml())
-        super().__init__(model, seeds, envs, device, FRAME_SKIP, max_episode_steps, backend,
-                         nthread, dtype, warp_device, nconmax, njmax)
+        super().__init__(model, seeds, envs, device, FRAME_SKIP, max_episode_steps,
+                         **backend_options)
         self.dt = model.opt.timestep * FRAME_SKIP
         dev, fdt = self.sim.device, self.sim.dtype
         self.qpos0 = torch.as_tensor(model.qpos0, dtype=fdt, device=dev)  # Gymnasium's init_qpos
@@ -121,11 +119,9 @@ class AntV4(MujocoEnv):
 
 
 def make(seeds: list[int], envs: int, device="cpu", **options) -> AntV4:
-    """Task factory (runners.tasks). Options: backend (cpu|warp), nthread (CPU
-    threads, 0 = all cores), dtype, max_episode_steps, warp_device, nconmax, njmax."""
-    if isinstance(options.get("dtype"), str):
-        options["dtype"] = getattr(torch, options["dtype"])
-    return AntV4(seeds, envs, device, **options)
+    """Task factory (runners.tasks). Options: max_episode_steps and the backend
+    options of :class:`MujocoEnv` (backend, nthread, dtype, warp_device, ...)."""
+    return AntV4(seeds, envs, device, **parse_options(options))
 
 
 make_env = make

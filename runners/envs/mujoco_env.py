@@ -16,12 +16,26 @@ from .base import member_generators
 from .mujoco_backend import make_backend
 
 
+def parse_options(options: dict) -> dict:
+    """Task options as they come from YAML: ``dtype`` may be a name ("float64")."""
+    options = dict(options)
+    if isinstance(options.get("dtype"), str):
+        options["dtype"] = getattr(torch, options["dtype"])
+    return options
+
+
 class MujocoEnv:
     """Base of a batched MuJoCo task over [members, envs].
 
     Subclasses set ``obs_dim``, ``act_dim``, ``salt`` and implement
-    ``_initial_state``, ``_observe``, ``_reward`` and optionally ``_on_reset``
-    and ``_after_step``. ``self.dtype`` is the dtype of what the agent sees.
+    ``_initial_state``, ``_observe``, ``_reward`` and optionally ``_on_reset``.
+
+    Backend options (``task_options`` of a RunSpec):
+      backend: ``cpu`` (mujoco.batch) or ``warp`` (MuJoCo Warp, needs CUDA).
+      nthread: MuJoCo threads of the cpu backend; 0 = all cores.
+      dtype: dtype of the observations and rewards the agent sees (float32).
+      warp_device: ``"cpu"`` forces Warp onto the CPU (tests only).
+      nconmax, njmax: Warp's per-world contact and constraint capacities.
     """
 
     obs_dim: int
@@ -77,9 +91,6 @@ class MujocoEnv:
         """After a step: (reward [M, N], terminated [M, N] bool)."""
         raise NotImplementedError
 
-    def _before_step(self) -> None:
-        """Hook run before the physics step (e.g. remember positions)."""
-
     def _on_reset(self, mask: torch.Tensor) -> None:
         """Hook run after the rows in mask [M, N] were reset (before observing)."""
 
@@ -120,7 +131,6 @@ class MujocoEnv:
         reward [M, N], terminated [M, N], truncated [M, N]) with auto-reset."""
         a = actions.to(device=self.sim.device, dtype=self.sim.dtype).clamp(-1.0, 1.0)
         self.actions = a
-        self._before_step()
         self.sim.step(a.reshape(self.members * self.envs, self.act_dim))
         obs = self._observe()
         reward, terminated = self._reward(obs)
