@@ -71,15 +71,15 @@ def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
     axes = fig.subplots(1, len(nets), sharey=True, squeeze=False)[0]
     for ax, net in zip(axes, nets):
         g = ok[ok["net"] == net]
-        stats = []
+        cells = []
         for arch, a in g.groupby("arch", sort=False):
             q1, med, q3 = quartiles(a["score"].to_numpy(float))
-            stats.append(dict(arch=arch, layers=int(a["layers"].iloc[0]),
+            cells.append(dict(arch=arch, layers=int(a["layers"].iloc[0]),
                               n_params=float(a["n_params"].median()), q1=q1, median=med, q3=q3))
-        stats = pd.DataFrame(stats)
-        stats["pos"] = stats["arch"].map({a: i for i, a in enumerate(order)})
-        stats = stats.sort_values("pos")
-        for layers, s in stats.groupby("layers", sort=True):
+        cells = pd.DataFrame(cells)
+        cells["pos"] = cells["arch"].map({a: i for i, a in enumerate(order)})
+        cells = cells.sort_values("pos")
+        for layers, s in cells.groupby("layers", sort=True):
             xs = s["pos"] if x == "arch" else s["n_params"]
             yerr = np.vstack([s["median"] - s["q1"], s["q3"] - s["median"]])
             ax.errorbar(xs, s["median"], yerr=yerr, fmt="o", ms=4, capsize=2, lw=1.2,
@@ -101,7 +101,8 @@ def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
 
 def score_vs_architecture(runs: pd.DataFrame, task: str,
                           nets: Sequence[str] | None = None) -> Figure:
-    """Paper Figs. 4 and 6: score per architecture, ANN panel left, SNN right.
+    """Paper Fig. 4 (Cartpole; the same plot for any task): score per
+    architecture, ANN panel left, SNN right.
 
     ``runs``: the tidy run table (any tasks; ``task`` is selected). ``nets``:
     panels left to right, default every net of the task in
@@ -112,7 +113,7 @@ def score_vs_architecture(runs: pd.DataFrame, task: str,
 
 
 def score_vs_params(runs: pd.DataFrame, task: str, nets: Sequence[str] | None = None) -> Figure:
-    """Paper Figs. 5 and 6: score against parameter count (log x), coloured by
+    """Paper Figs. 5 (Cartpole) and 6 (Ant): score against parameter count (log x), coloured by
     layers (1 green, 2 blue, 4 purple); one panel per net."""
     return _net_panels(runs[runs["task"] == task], task, nets, "n_params",
                        "median and Q1-Q3 over seeds against parameters")

@@ -26,7 +26,7 @@ import matplotlib
 import pandas as pd
 from matplotlib.figure import Figure
 
-from analysis import figures, stats, tables
+from analysis import figures, search, stats, tables
 from analysis.load import Sweep, load, nets_in, scored, tasks_in
 
 PNG_DPI = 110
@@ -425,6 +425,9 @@ def write_report(sweep_dir: Path | str | Sequence[Path | str],
     _overview(b, sweep)
     for task in tasks_in(sweep.runs):
         _task_section(b, sweep, task)
+    trials = search.read_trials(sweep.sources)
+    if not trials.empty:  # an Optuna search's ledger (analysis/search.py)
+        search.section(b, trials)
     _runtime(b, sweep)
     _problems(b, sweep)
     _provenance(b, sweep)
