@@ -44,6 +44,10 @@ class Interrupted(Exception):
 
 def run(cfg: SweepConfig, argv: list[str]) -> int:
     """Run (or resume, or dry-run) the sweep described by cfg; returns the exit code."""
+    if cfg.search.enabled:  # an Optuna study instead of the grid, same machinery
+        from sweep import search
+
+        return search.run(cfg, argv)
     sweep_dir = Path(cfg.results_dir)
     ledger_path = sweep_dir / FILENAME
     runs = grid_runs(cfg)
@@ -122,23 +126,58 @@ def _run_locked(cfg: SweepConfig, argv: list[str], sweep_dir: Path, runs) -> int
     return code
 
 
+class Feed:
+    """Where the dispatch loop gets its jobs and tells their final outcomes:
+    for a grid, the fixed list of jobs. The search (sweep/search.py) feeds a
+    new Optuna trial whenever a worker is free and tells the study each outcome.
+
+    Contract: ``next()`` returns None only when ``waiting()`` is False."""
+
+    def __init__(self, jobs: list[Job]):
+        self.queue = deque(jobs)
+        self.size = len(jobs)
+        """Jobs expected in all (sizes the executor)."""
+
+    def waiting(self) -> bool:
+        return bool(self.queue)
+
+    def next(self) -> Job | None:
+        return self.queue.popleft() if self.queue else None
+
+    def retry(self, job: Job) -> None:
+        self.queue.append(job)  # at the back: a transient cause gets time to pass
+
+    def done(self, job: Job, records: list[dict]) -> None:
+        """A successful attempt, already in the ledger."""
+
+    def failed(self, job: Job, error: str) -> None:
+        """The last allowed attempt failed, already in the ledger."""
+
+    def pruned(self, job: Job, error: str) -> None:
+        """The job stopped itself (a search trial's pruner), already in the ledger."""
+
+
 def _dispatch(cfg: SweepConfig, ledger: Ledger, jobs: list[Job], sweep_dir: Path,
-              progress: "Progress") -> str | None:
-    """Run every job through the executor; returns None, 'interrupted', or why it stopped."""
-    by_id = {j.job_id: j for j in jobs}
-    queue = deque(jobs)
-    tries = {j.job_id: 0 for j in jobs}  # attempts in this invocation
+              progress: "Progress", feed: Feed | None = None) -> str | None:
+    """Run every job through the executor; returns None, 'interrupted', or why
+    it stopped. ``feed``: where jobs come from, default ``Feed(jobs)``."""
+    feed = feed if feed is not None else Feed(jobs)
+    by_id: dict[str, Job] = {}
+    tries: dict[str, int] = {}  # attempts in this invocation
     inflight: dict[str, tuple[int, float]] = {}  # job_id -> (attempt, started)
     previous = _on_signal(signal.SIGTERM)
     ex = None
     try:
-        ex = executors.make(cfg, sweep_dir, len(jobs))
-        log.info("executor %s", executors.placement(cfg, len(jobs)).describe(cfg.executor.name))
-        while queue or inflight:
-            while queue and ex.free() > 0:
-                job = queue.popleft()
+        ex = executors.make(cfg, sweep_dir, feed.size)
+        log.info("executor %s", executors.placement(cfg, feed.size).describe(cfg.executor.name))
+        while feed.waiting() or inflight:
+            while ex.free() > 0 and feed.waiting():
+                job = feed.next()
+                by_id[job.job_id] = job
+                tries.setdefault(job.job_id, 0)
                 attempt = Attempt(job.job_id, ledger.attempts_so_far(job.job_id) + 1,
-                                  json.loads(json.dumps(job.spec)), cfg.runner)
+                                  json.loads(json.dumps(job.spec)), cfg.runner,
+                                  trial=getattr(job, "trial", None))
                 if cfg.checkpoints:
                     attempt.spec["checkpoint"] = str(sweep_dir / "checkpoints" / f"{job.job_id}.pt")
                 worker = ex.submit(attempt)  # fills in the attempt's device and threads
@@ -166,6 +205,14 @@ def _dispatch(cfg: SweepConfig, ledger: Ledger, jobs: list[Job], sweep_dir: Path
                     log.info("done %s in %.1fs%s", job.job_id, now - started,
                              f" ({diverged} diverged)" if diverged else "")
                     progress.finished(len(job.seeds), diverged=diverged)
+                    feed.done(job, ev.records)
+                elif ev.kind == "pruned":  # stopped on purpose: final, never retried
+                    ledger.fail_attempt(job, attempt_no, "pruned", ev.error, ev.worker, now,
+                                        final=True, status="pruned")
+                    log.info("pruned %s after %.1fs: %s", job.job_id, now - started,
+                             last_line(ev.error))
+                    progress.finished(len(job.seeds))
+                    feed.pruned(job, ev.error)
                 else:
                     final = tries[job.job_id] >= cfg.max_attempts
                     outcome = "error" if ev.kind == "error" else "worker_died"
@@ -175,8 +222,9 @@ def _dispatch(cfg: SweepConfig, ledger: Ledger, jobs: list[Job], sweep_dir: Path
                     log.info("traceback of %s attempt %d:\n%s", job.job_id, attempt_no, ev.error)
                     if final:
                         progress.failed(len(job.seeds))
+                        feed.failed(job, ev.error)
                     else:
-                        queue.append(job)  # at the back: a transient cause gets time to pass
+                        feed.retry(job)
                 progress.running(len(inflight))
         return None
     except (KeyboardInterrupt, Interrupted):

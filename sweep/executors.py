@@ -32,7 +32,8 @@ class Event:
     """What an executor reports about one attempt."""
 
     kind: str
-    """done | error (the job raised) | died (its worker process ended) | progress."""
+    """done | error (the job raised) | died (its worker process ended) | progress
+    | pruned (a search trial stopped itself; ``error`` says why)."""
     job_id: str
     records: list[dict] | None = None
     """kind=done: the runner's records, one per member seed."""
@@ -199,8 +200,8 @@ class LocalPool:
                     continue
                 if kind == "done":
                     events.append(Event("done", job_id, records=msg[2], worker=msg[3]))
-                else:
-                    events.append(Event("error", job_id, error=msg[2],
+                else:  # error or pruned
+                    events.append(Event(kind, job_id, error=msg[2],
                                         worker=f"local:{slot.index}:{slot.proc.pid}"))
                 slot.job_id = None
         except (EOFError, OSError):
@@ -319,7 +320,7 @@ def _event(job_id: str, outcome: tuple, worker: str) -> Event:
     """An Event from execute_captured's return value."""
     if outcome[0] == "done":
         return Event("done", job_id, records=outcome[1], worker=outcome[2])
-    return Event("error", job_id, error=outcome[1], worker=worker)
+    return Event(outcome[0], job_id, error=outcome[1], worker=worker)  # error or pruned
 
 
 class SubmititExecutor(_Remote):

@@ -142,6 +142,9 @@ def settings(cfg: SweepConfig) -> dict[str, Any]:
     for key in ("net", "topology", "seeds", "device", "threads", "checkpoint"):
         spec.pop(key)
     spec["runner"] = cfg.runner
+    if cfg.search.enabled:  # the study's space and rules; its budget may grow
+        spec["search"] = {k: v for k, v in dataclasses.asdict(cfg.search).items() if k != "n_trials"}
+        spec["search"]["seeds"] = cfg.seeds  # a trial's value is the median over these
     return json.loads(json.dumps(spec))
 
 

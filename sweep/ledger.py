@@ -179,18 +179,19 @@ class Ledger:
         self.con.commit()
 
     def fail_attempt(self, job: Job, attempt: int, outcome: str, error: str, worker: str,
-                     now: float, final: bool) -> None:
-        """Store a failed attempt (outcome 'error' or 'worker_died'). final: no
-        attempts left in this invocation, so the job's runs become 'failed'."""
+                     now: float, final: bool, status: str = "failed") -> None:
+        """Store a failed attempt (outcome 'error', 'worker_died' or 'pruned').
+        final: no attempts left in this invocation, so the job and its runs get
+        ``status`` ('failed', or 'pruned' for a search trial stopped by its pruner)."""
         self.con.execute("UPDATE attempts SET finished_at = ?, outcome = ?, error = ?, worker = ? "
                          "WHERE job_id = ? AND attempt = ?",
                          (now, outcome, error, worker, job.job_id, attempt))
         self.con.execute("UPDATE jobs SET status = ?, finished_at = ?, error = ? WHERE job_id = ?",
-                         ("failed" if final else "pending", now, error, job.job_id))
+                         (status if final else "pending", now, error, job.job_id))
         if final:
-            self.con.executemany("UPDATE runs SET status = 'failed', reason = ?, finished_at = ? "
+            self.con.executemany("UPDATE runs SET status = ?, reason = ?, finished_at = ? "
                                  "WHERE run_id = ?",
-                                 [(last_line(error), now, r.run_id) for r in job.runs])
+                                 [(status, last_line(error), now, r.run_id) for r in job.runs])
         self._touch(now)
         self.con.commit()
 

@@ -30,6 +30,9 @@ class Attempt:
     """The RunSpec as a plain dict; the executor sets its device and threads."""
     runner: str
     """"module:function" of the job callable (SweepConfig.runner)."""
+    trial: dict[str, Any] | None = None
+    """A search trial's reference (sweep.search.trial_ref): the job reports its
+    training returns to the trial and stops itself when the pruner says so."""
 
 
 def execute(task: Attempt, on_update: Callable | None = None) -> tuple[list[dict], str]:
@@ -45,18 +48,26 @@ def execute(task: Attempt, on_update: Callable | None = None) -> tuple[list[dict
         torch.set_num_threads(threads)
     runner = resolve_runner(task.runner)
     spec = RunSpec.from_dict(task.spec)
+    if task.trial is not None:
+        from sweep.search import pruning_hook
+
+        on_update = pruning_hook(task.trial, on_update)
     records = runner(spec, on_update=on_update)
     return records, describe_worker(task.spec.get("device", "cpu"))
 
 
 def execute_captured(task: Attempt, on_update: Callable | None = None) -> tuple:
     """execute(), with the job's own exception turned into data: ("done",
-    records, worker) or ("error", traceback). Every executor reports a job's
-    traceback in this one format; only a dead worker is left to the executor."""
+    records, worker), ("pruned", why) for a search trial stopped by its pruner,
+    or ("error", traceback). Every executor reports a job's outcome in this one
+    format; only a dead worker is left to the executor."""
     try:
         records, worker = execute(task, on_update)
         return ("done", records, worker)
-    except Exception:
+    except Exception as e:
+        optuna = sys.modules.get("optuna")  # loaded if this job is a search trial
+        if optuna is not None and isinstance(e, optuna.TrialPruned):
+            return ("pruned", f"TrialPruned: {e}")
         return ("error", traceback.format_exc())
 
 

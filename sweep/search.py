@@ -1,0 +1,415 @@
+"""The search mode: an Optuna study over network type, depth, width and the
+SNN's neuron parameters, run through the sweep's own executors, retry rules
+and ledger (``+experiment=cartpole_search``, config ``search``).
+
+One trial is one job: ``seeds`` seeds of the trial's network stacked in one
+process (:class:`TrialJob`); its value is the median of the members'
+evaluation returns. The driver (:func:`run`) asks Optuna for a trial whenever
+a worker is free (:class:`TrialFeed`, fed to :func:`sweep.driver._dispatch`)
+and tells it the outcome: COMPLETE, PRUNED (the job stopped itself, see
+below) or FAIL (the runner raised on every one of ``max_attempts``
+attempts; the study goes on). Every trial's job and runs go into the ledger
+like a grid's (run ids carry the trial number), and the ``trials`` table
+(:data:`TRIALS_SCHEMA`) mirrors the study for the report.
+
+Pruning happens inside the running job: :func:`pruning_hook` wraps the
+runner's ``on_update``, reports the median over members of the update's
+training return to the trial in the shared storage, and raises
+``optuna.TrialPruned`` when the pruner says so; the worker reports that as a
+``pruned`` outcome, which is never retried.
+
+Storage: ``SWEEP/optuna.journal``, a :class:`optuna.storages.JournalStorage`
+on a :class:`~optuna.storages.journal.JournalFileBackend`. Several processes
+write it at once (the driver asks and tells, every worker reports
+intermediate values), and Optuna's notes say SQLite is never recommended for
+parallel optimisation (RDBStorage docs, FAQ "sqlite_concurrency": one
+writer at a time, "database is locked" under contention, and enqueueing from
+parallel processes was broken on SQLite, optuna#4002), whereas the journal is
+an append-only log of operations guarded by a lock file (symlink lock: works
+on NFS too, so Slurm workers on other nodes can report) that needs no
+server. It is also kept apart from ledger.sqlite, so workers never write the
+driver's ledger.
+
+Resume: the same command again loads the study (the settings must match, as
+for a grid, except ``search.n_trials``) and adds trials until the study has
+``n_trials`` finished ones. Trials a killed driver left RUNNING are failed
+(user attribute ``interrupted``, not counted) and their parameters enqueued,
+so they run again as new trials.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import math
+import statistics
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from sweep import driver
+from sweep.config import SearchConfig, SweepConfig
+from sweep.expand import Job, Run, job_id, job_spec, run_id
+from sweep.ledger import FILENAME, Ledger, last_line
+from sweep.lock import SweepLock
+
+log = logging.getLogger("sweep")
+
+JOURNAL = "optuna.journal"
+"""The study's storage, in the sweep folder."""
+
+DIRECTION = "maximize"
+"""The objective is an evaluation return."""
+
+TRIALS_SCHEMA = """
+CREATE TABLE IF NOT EXISTS trials (
+    study TEXT, number INTEGER, job_id TEXT, state TEXT, value REAL,
+    params TEXT, distributions TEXT, intermediate TEXT, user_attrs TEXT,
+    started_at REAL, finished_at REAL,
+    PRIMARY KEY (study, number)
+);
+"""
+"""The ledger's mirror of the study, one row per trial: state (RUNNING |
+COMPLETE | PRUNED | FAIL | WAITING), value (median evaluation return; for a
+pruned trial its last reported training return), params and distributions
+(JSON, Optuna's ``distribution_to_json``), intermediate (JSON {update:
+median training return}), user_attrs (JSON: job_id, interrupted, retry_of)."""
+
+
+# ---------------------------------------------------------------- trials as jobs
+
+@dataclass(frozen=True)
+class TrialRun(Run):
+    """One seed of one trial; its id starts with the trial number, so two
+    trials of the same topology never share a run."""
+
+    trial: int = 0
+
+    @property
+    def run_id(self) -> str:
+        return f"t{self.trial:04d}.{run_id(self.task, self.net, self.topology, self.seed)}"
+
+
+@dataclass
+class TrialJob(Job):
+    """The job of one trial: every seed of the trial's network, stacked."""
+
+    trial: dict[str, Any] | None = None
+    """What the worker needs to report to the trial: :func:`trial_ref`."""
+    number: int = 0
+    """The trial's number in the study."""
+
+    @property
+    def job_id(self) -> str:
+        return f"t{self.number:04d}.{job_id(self.task, self.net, self.topology, self.seeds)}"
+
+    @property
+    def runs(self) -> list[TrialRun]:
+        return [TrialRun(self.task, self.net, self.topology, s, self.number) for s in self.seeds]
+
+
+def suggest(trial, s: SearchConfig) -> dict[str, Any]:
+    """The trial's network, define-by-run: net, layers, width, and for an SNN
+    decay, threshold, surrogate and surrogate_width (names as in ``params``)."""
+    params = {"net": trial.suggest_categorical("net", list(s.nets)),
+              "layers": trial.suggest_int("layers", *s.layers),
+              "width": trial.suggest_int("width", *s.widths, log=True)}
+    if params["net"] == "snn":
+        params["decay"] = trial.suggest_float("decay", *s.decay)
+        params["threshold"] = trial.suggest_float("threshold", *s.threshold, log=True)
+        params["surrogate"] = trial.suggest_categorical("surrogate", list(s.surrogates))
+        params["surrogate_width"] = trial.suggest_float("surrogate_width", *s.surrogate_width, log=True)
+    return params
+
+
+def trial_job(cfg: SweepConfig, number: int, params: dict[str, Any], ref: dict | None) -> TrialJob:
+    """The job evaluating one trial's params: seeds 0..seeds-1 (the same for
+    every trial, so trials differ only in their network)."""
+    topology = (int(params["width"]),) * int(params["layers"])
+    seeds = list(range(cfg.seeds))
+    spec = job_spec(cfg, params["net"], topology, seeds)
+    for key, field_name in (("decay", "decay"), ("threshold", "threshold"),
+                            ("surrogate", "surrogate"), ("surrogate_width", "width")):
+        if key in params:
+            spec["snn"][field_name] = params[key]
+    return TrialJob(cfg.task.name, params["net"], topology, seeds, spec, trial=ref, number=number)
+
+
+def trial_ref(cfg: SweepConfig, study_name: str, trial_id: int) -> dict[str, Any]:
+    """Plain data for the worker: where the trial lives and how to prune it."""
+    return {"storage": str(Path(cfg.results_dir).resolve() / JOURNAL), "study": study_name,
+            "trial_id": int(trial_id), "search": dataclasses.asdict(cfg.search)}
+
+
+def objective(records: list[dict]) -> float | None:
+    """Median evaluation return over the members that have one (diverged
+    members have none); None if no member has one."""
+    values = [r["eval_return"] for r in records
+              if r.get("eval_return") is not None and math.isfinite(r["eval_return"])]
+    return statistics.median(values) if values else None
+
+
+# ---------------------------------------------------------------- optuna objects
+
+def storage(path: Path | str):
+    """The journal storage at ``path`` (see the module docstring for why)."""
+    from optuna.storages import JournalStorage
+    from optuna.storages.journal import JournalFileBackend
+
+    return JournalStorage(JournalFileBackend(str(path)))
+
+
+def make_sampler(s: SearchConfig, offset: int, parallel: bool):
+    """TPE or random. ``offset`` (trials already in the study) shifts the seed,
+    so a resumed study does not redraw its first random trials."""
+    import optuna
+
+    seed = s.seed + offset
+    if s.sampler == "random":
+        return optuna.samplers.RandomSampler(seed=seed)
+    # constant_liar: a trial still running counts as a bad one, so parallel
+    # workers are not all sent to the same promising point.
+    return optuna.samplers.TPESampler(seed=seed, n_startup_trials=s.startup_trials,
+                                      constant_liar=parallel)
+
+
+def make_pruner(s: SearchConfig):
+    """The configured pruner; the driver and every worker build the same one."""
+    import optuna
+
+    if s.pruner == "median":
+        return optuna.pruners.MedianPruner(n_startup_trials=s.pruner_startup_trials,
+                                           n_warmup_steps=s.pruner_warmup_updates)
+    if s.pruner == "threshold":
+        return optuna.pruners.ThresholdPruner(lower=s.prune_below,
+                                              n_warmup_steps=s.pruner_warmup_updates)
+    return optuna.pruners.NopPruner()
+
+
+def pruning_hook(ref: dict[str, Any], on_update: Callable | None) -> Callable:
+    """``on_update`` for a trial's job, run inside the worker: after each PPO
+    update, report the median over members of ``row["episode_return"]`` (the
+    returns of episodes that ended during the update; NaN entries are left
+    out, and an update where none ended reports nothing) to the trial, and
+    raise ``optuna.TrialPruned`` if the pruner says so."""
+    import optuna
+
+    trial = None
+
+    def hook(update: int, row: dict) -> None:
+        nonlocal trial
+        if on_update is not None:
+            on_update(update, row)
+        values = [float(v) for v in row.get("episode_return", ()) if v is not None and math.isfinite(v)]
+        if not values:
+            return
+        if trial is None:
+            optuna.logging.set_verbosity(optuna.logging.WARNING)
+            study = optuna.load_study(study_name=ref["study"], storage=storage(ref["storage"]),
+                                      pruner=make_pruner(SearchConfig(**ref["search"])))
+            trial = optuna.trial.Trial(study, ref["trial_id"])
+        value = statistics.median(values)
+        trial.report(value, update)
+        if trial.should_prune():
+            raise optuna.TrialPruned(f"pruned at update {update}: median training return {value:.4g}")
+
+    return hook
+
+
+# ---------------------------------------------------------------- the driver side
+
+class TrialFeed(driver.Feed):
+    """The dispatch loop's jobs: a new trial whenever a worker is free, until
+    ``to_ask`` trials are asked; retries of failed attempts first. Tells the
+    study every final outcome and mirrors it into the ledger."""
+
+    def __init__(self, cfg: SweepConfig, study, ledger: Ledger, to_ask: int):
+        super().__init__([])
+        self.cfg, self.study, self.ledger = cfg, study, ledger
+        self.left = to_ask
+        self.size = to_ask
+        self.outcomes = {"COMPLETE": 0, "PRUNED": 0, "FAIL": 0}
+
+    def waiting(self) -> bool:
+        return bool(self.queue) or self.left > 0
+
+    def next(self) -> Job | None:
+        if self.queue:
+            return self.queue.popleft()
+        if self.left <= 0:
+            return None
+        trial = self.study.ask()
+        params = suggest(trial, self.cfg.search)
+        job = trial_job(self.cfg, trial.number, params, trial_ref(self.cfg, self.study.study_name,
+                                                                 trial._trial_id))
+        trial.set_user_attr("job_id", job.job_id)
+        self.left -= 1
+        self.ledger.sync(job.runs, [job])
+        record_trial(self.ledger, self.study, trial.number)
+        log.info("trial %d: %s", trial.number, json.dumps(params, sort_keys=True))
+        return job
+
+    def done(self, job: Job, records: list[dict]) -> None:
+        import optuna
+
+        value = objective(records)
+        if value is None:
+            self._tell(job, optuna.trial.TrialState.FAIL, "no member has an evaluation return")
+        else:
+            self._tell(job, optuna.trial.TrialState.COMPLETE, f"value {value:.4g}", value)
+
+    def pruned(self, job: Job, error: str) -> None:
+        import optuna
+
+        self._tell(job, optuna.trial.TrialState.PRUNED, last_line(error))
+
+    def failed(self, job: Job, error: str) -> None:
+        import optuna
+
+        self._tell(job, optuna.trial.TrialState.FAIL, last_line(error))
+
+    def _tell(self, job: TrialJob, state, why: str, value: float | None = None) -> None:
+        self.study.tell(job.number, value, state=state)
+        self.outcomes[state.name] += 1
+        record_trial(self.ledger, self.study, job.number)
+        log.info("trial %d %s: %s", job.number, state.name, why)
+
+
+def record_trial(ledger: Ledger, study, number: int) -> None:
+    """Mirror one trial of the study into the ledger's ``trials`` table."""
+    from optuna.distributions import distribution_to_json
+
+    t = study._storage.get_trial(study._storage.get_trial_id_from_study_id_trial_number(
+        study._study_id, number))
+    ledger.con.execute(
+        "INSERT OR REPLACE INTO trials (study, number, job_id, state, value, params, distributions, "
+        "intermediate, user_attrs, started_at, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        (study.study_name, t.number, t.user_attrs.get("job_id"), t.state.name,
+         t.value if t.value is not None and math.isfinite(t.value) else None,
+         json.dumps(t.params), json.dumps({k: distribution_to_json(d) for k, d in t.distributions.items()}),
+         json.dumps({str(k): v for k, v in sorted(t.intermediate_values.items())}),
+         json.dumps(t.user_attrs), t.datetime_start.timestamp() if t.datetime_start else None,
+         t.datetime_complete.timestamp() if t.datetime_complete else None))
+    ledger.con.commit()
+
+
+def fail_interrupted(cfg: SweepConfig, study, ledger: Ledger, now: float) -> int:
+    """Trials left RUNNING by a driver that died: FAIL them (marked
+    ``interrupted``, not counted against n_trials), mark their ledger runs
+    failed, and enqueue their params to run again as new trials."""
+    import optuna
+
+    stale = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
+    for t in stale:
+        study._storage.set_trial_user_attr(t._trial_id, "interrupted", True)
+        study.tell(t.number, state=optuna.trial.TrialState.FAIL)
+        study.enqueue_trial(t.params, user_attrs={"retry_of": t.number}, skip_if_exists=False)
+        job = trial_job(cfg, t.number, t.params, None)
+        ledger.fail_attempt(job, ledger.attempts_so_far(job.job_id), "worker_died",
+                            "the driver stopped before this trial finished; its params run again "
+                            "as a new trial", "", now, final=True)
+        record_trial(ledger, study, t.number)
+        log.info("resume: trial %d was running when the last driver stopped; failed and re-enqueued",
+                 t.number)
+    return len(stale)
+
+
+def counted(study) -> int:
+    """Finished trials that count against n_trials (interrupted ones do not)."""
+    return sum(t.state.is_finished() and not t.user_attrs.get("interrupted")
+               for t in study.get_trials(deepcopy=False))
+
+
+def run(cfg: SweepConfig, argv: list[str]) -> int:
+    """Run or resume the study of ``cfg.search``; returns the exit code: 0 the
+    study has n_trials finished trials and at least one complete, 1 otherwise
+    (or the report failed), 2 bad config / folder in use, 130 interrupted."""
+    sweep_dir = Path(cfg.results_dir)
+    driver._check_resumable(sweep_dir / FILENAME, cfg)
+    study_name = cfg.search.study or cfg.name
+    if cfg.dry_run:
+        _print_plan(cfg, sweep_dir, study_name)
+        return 0
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    with SweepLock(sweep_dir):
+        handler = driver._log_to(sweep_dir / driver.LOG_FILE)
+        try:
+            return _run_locked(cfg, argv, sweep_dir, study_name)
+        finally:
+            log.removeHandler(handler)
+            handler.close()
+
+
+def _run_locked(cfg: SweepConfig, argv: list[str], sweep_dir: Path, study_name: str) -> int:
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    t0 = time.time()
+    ledger = Ledger(sweep_dir / FILENAME, journal=cfg.ledger_journal)
+    ledger.con.executescript(TRIALS_SCHEMA)
+    ledger.close_interrupted(t0)
+    driver._write_meta(ledger, cfg, argv, t0)
+    ledger.set_meta({"search": {"study": study_name, "direction": DIRECTION,
+                                "storage": JOURNAL, "n_trials": cfg.search.n_trials}})
+    store = storage(sweep_dir / JOURNAL)
+    existing = len(optuna.load_study(study_name=study_name, storage=store).trials) \
+        if study_name in optuna.get_all_study_names(store) else 0
+    workers = driver.executors.placement(cfg, cfg.search.n_trials).workers
+    study = optuna.create_study(study_name=study_name, storage=store, direction=DIRECTION,
+                                load_if_exists=True, pruner=make_pruner(cfg.search),
+                                sampler=make_sampler(cfg.search, existing, parallel=workers != 1))
+    fail_interrupted(cfg, study, ledger, t0)
+    before = counted(study)
+    to_ask = max(0, cfg.search.n_trials - before)
+    log.info("search %s: study %s, %d of %d trials finished before, %d to run (%d seeds each)",
+             cfg.name, study_name, before, cfg.search.n_trials, to_ask, cfg.seeds)
+
+    feed = TrialFeed(cfg, study, ledger, to_ask)
+    progress = driver.Progress(to_ask * cfg.seeds, {"ok": 0, "diverged": 0}, enabled=cfg.progress)
+    stopped = driver._dispatch(cfg, ledger, [], sweep_dir, progress, feed=feed) if to_ask else None
+    progress.close()
+
+    trials = study.get_trials(deepcopy=False)
+    complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
+    ledger.close()
+    states = {s: sum(t.state.name == s for t in trials if not t.user_attrs.get("interrupted"))
+              for s in ("COMPLETE", "PRUNED", "FAIL")}
+    best = (f"; best trial {study.best_trial.number}: {study.best_value:.4g} "
+            f"{json.dumps(study.best_params, sort_keys=True)}") if complete else ""
+    summary = (f"search {cfg.name}: {counted(study)}/{cfg.search.n_trials} trials (complete "
+               f"{states['COMPLETE']}, pruned {states['PRUNED']}, failed {states['FAIL']}) in "
+               f"{driver._duration(time.time() - t0)}{best}; study {sweep_dir / JOURNAL}")
+    log.info(summary)
+    print(summary, file=sys.stderr)
+    if stopped == "interrupted":
+        return 130
+    code = 0 if complete and counted(study) >= cfg.search.n_trials else 1
+    if stopped:
+        print(f"search stopped early: {stopped}", file=sys.stderr)
+        code = 1
+    if cfg.report and complete:
+        code = max(code, driver._report(sweep_dir))
+    return code
+
+
+def _print_plan(cfg: SweepConfig, sweep_dir: Path, study_name: str) -> None:
+    s = cfg.search
+    journal = sweep_dir / JOURNAL
+    print(f"search {cfg.name}: task {cfg.task.name}, study {study_name}, {s.n_trials} trials, "
+          f"sampler {s.sampler}, pruner {s.pruner}, {cfg.seeds} seeds stacked per trial")
+    print(f"space: nets {list(s.nets)}, layers {list(s.layers)}, widths {list(s.widths)} (log)"
+          + (f"; snn: decay {list(s.decay)}, threshold {list(s.threshold)} (log), surrogates "
+             f"{list(s.surrogates)}, surrogate_width {list(s.surrogate_width)} (log)"
+             if "snn" in s.nets else ""))
+    if journal.exists():
+        import optuna
+
+        store = storage(journal)
+        if study_name in optuna.get_all_study_names(store):
+            study = optuna.load_study(study_name=study_name, storage=store)
+            print(f"study {journal}: {counted(study)} finished trials; to run: "
+                  f"{max(0, s.n_trials - counted(study))}")
+            return
+    print(f"study {journal}: new")
