@@ -12,7 +12,9 @@ Experiments (conf/experiment/, each a ``# @package _global_`` delta):
 topologies x 20 seeds x 2 network types = 1200 runs each); ``quick`` (a
 reduced Cartpole grid for a 2-core CPU, 36 runs, ending in the full report);
 ``smoke`` (a few tiny runs, seconds); ``antv4_popsan`` is added by the PopSAN
-issue.
+issue; ``cartpole_search``, ``ant_search``: an Optuna study over net type,
+depth, width and SNN neuron parameters instead of the grid (sweep/search.py;
+``search.n_trials=N``, ``search.sampler=random``, ``search.pruner=none``).
 
 The sweep folder (``results/NAME``, or ``results_dir``) holds ledger.sqlite
 (docs/ledger.md), sweep.log and the report. The same command again resumes.

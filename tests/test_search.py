@@ -154,3 +154,16 @@ def test_trials_left_running_by_a_killed_driver_run_again(tmp_path):
     assert s.trials[2].params == params and s.trials[2].user_attrs["retry_of"] == 1
     assert query(tmp_path, "SELECT number, state FROM trials ORDER BY number") == [
         (0, "COMPLETE"), (1, "FAIL"), (2, "COMPLETE")]
+
+
+def test_ray_workers_report_to_the_trial_and_prune_it(tmp_path):
+    """The same pruning path through Ray tasks (no on_update channel there:
+    the hook in sweep.worker.execute reports to the journal itself)."""
+    pytest.importorskip("ray")
+    code = search(tmp_path, "executor=ray", "executor.workers=2", "search.n_trials=2",
+                  "search.pruner=threshold", "search.prune_below=2.0", "search.pruner_warmup_updates=0",
+                  runner="fake")
+    assert code == 1
+    s = study(tmp_path)
+    assert states(s) == ["PRUNED", "PRUNED"] and s.trials[0].intermediate_values == {1: 1.0}
+    assert query(tmp_path, "SELECT DISTINCT outcome FROM attempts") == [("pruned",)]
