@@ -21,7 +21,7 @@ full ``tracking_grid`` costs on this machine.
    workers on an otherwise idle machine.
 
     python bench/bench_tracking.py [--threads 1] [--members 20] [--samples 500]
-        [--grid-samples 100] [--epochs N] [--device cpu] [--skip-grid]
+        [--grid-samples 200] [--epochs N] [--repeats 1] [--device cpu] [--skip-grid]
 """
 from __future__ import annotations
 
@@ -60,6 +60,9 @@ def sync(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
+REPEATS = 1  # set from --repeats: each timing is the best of this many (shared cores swing)
+
+
 def time_train(net: str, topology: list[int], k: int, samples: int, device: torch.device) -> float:
     """Seconds of one training minibatch (32 signals x ``samples``, forward + backward + Adam) for K members."""
     model, opt = setup(net, topology, k, device)
@@ -67,22 +70,28 @@ def time_train(net: str, topology: list[int], k: int, samples: int, device: torc
     perms = torch.arange(FULL.batch_size, device=device).expand(k, -1)
     active = torch.ones(k, dtype=torch.bool, device=device)
     train_epoch(model, opt, batch[:, :10], perms, FULL, active)  # warm-up: allocator, kernels
-    sync(device)
-    t0 = time.perf_counter()
-    train_epoch(model, opt, batch, perms, FULL, active)
-    sync(device)
-    return time.perf_counter() - t0
+    best = float("inf")
+    for _ in range(REPEATS):
+        sync(device)
+        t0 = time.perf_counter()
+        train_epoch(model, opt, batch, perms, FULL, active)
+        sync(device)
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def time_val(topology: list[int], k: int, samples: int, device: torch.device) -> float:
     """Seconds of validating one ``eval_batch`` of signals of ``samples`` for K members."""
     model, _ = setup("sg", topology, k, device)
     val = torch.randn(FULL.eval_batch, samples, device=device)
-    sync(device)
-    t0 = time.perf_counter()
-    validate(model, val, FULL)
-    sync(device)
-    return time.perf_counter() - t0
+    best = float("inf")
+    for _ in range(REPEATS):
+        sync(device)
+        t0 = time.perf_counter()
+        validate(model, val, FULL)
+        sync(device)
+        best = min(best, time.perf_counter() - t0)
+    return best
 
 
 def saved_bytes_per_step(net: str, topology: list[int]) -> float:
@@ -114,11 +123,14 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--members", type=int, default=20, help="K stacked members (20 = one job per grid cell)")
     ap.add_argument("--samples", type=int, default=500, help="signal length for the throughput table")
-    ap.add_argument("--grid-samples", type=int, default=100, help="signal length timed for the grid estimate")
+    ap.add_argument("--grid-samples", type=int, default=200, help="signal length timed for the grid estimate")
     ap.add_argument("--epochs", type=int, default=FULL.epochs, help="epochs assumed for the grid estimate")
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--repeats", type=int, default=1, help="best of N per timing")
     ap.add_argument("--skip-grid", action="store_true")
     args = ap.parse_args()
+    global REPEATS
+    REPEATS = args.repeats
     set_threads(args.threads)
     device = torch.device(args.device)
     k = args.members
