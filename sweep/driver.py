@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import os
 import platform
 import signal
 import socket
@@ -339,11 +340,12 @@ class Progress:
         self.n_failed, self.n_diverged, self.n_running = 0, before["diverged"], 0
         self.t0 = time.monotonic()
         self.start_done = self.done
-        self.tty = enabled and sys.stderr.isatty()
+        # tqdm draws nothing on a terminal without a size (e.g. some ptys): plain lines there
+        self.tty = enabled and sys.stderr.isatty() and _terminal_columns() > 0
         self.plain = enabled and not self.tty
         self.next_line = 0.1
         self.bar = tqdm(total=total, initial=self.done, unit="run", dynamic_ncols=True,
-                        disable=not self.tty, smoothing=0.05) if self.tty else None
+                        smoothing=0.05) if self.tty else None
         self._show()
 
     def running(self, n: int) -> None:
@@ -380,6 +382,13 @@ class Progress:
     def close(self) -> None:
         if self.bar is not None:
             self.bar.close()
+
+
+def _terminal_columns() -> int:
+    try:
+        return os.get_terminal_size(sys.stderr.fileno()).columns
+    except OSError:
+        return 0
 
 
 def _duration(seconds: float) -> str:
