@@ -102,6 +102,11 @@ def test_raising_job_fails_after_max_attempts_others_complete(tmp_path):
     assert (status, attempts) == ("failed", 2)
     assert "Traceback" in error and "RuntimeError: deliberate failure" in error
     assert query(tmp_path, "SELECT outcome FROM attempts WHERE job_id = 'cartpole.snn.8.s0'") == [("error",)] * 2
+    # the same command again retries only the failed job, numbering attempts on
+    assert sweep(tmp_path, "max_attempts=1", "+task.options.fail_net=snn", "+task.options.fail_width=8",
+                 runner="raising") == 1
+    assert query(tmp_path, "SELECT job_id, attempt FROM attempts WHERE attempt > 2 ORDER BY job_id") == [
+        ("cartpole.snn.8.s0", 3), ("cartpole.snn.8.s1", 3)]
 
 
 def test_second_driver_is_refused(tmp_path, capsys):
