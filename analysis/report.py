@@ -296,7 +296,8 @@ def _problems(b: _Builder, sweep: Sweep):
         b.table(prob, "problems", "Diverged and failed runs with their reasons", digits=0)
     att = sweep.attempts
     if not att.empty and "outcome" in att:
-        bad = att[att["outcome"].notna() & (att["outcome"] != "ok")]
+        # a pruned attempt (search trial stopped early) is an outcome, not a problem
+        bad = att[att["outcome"].notna() & ~att["outcome"].isin(["ok", "pruned"])]
         if not bad.empty:
             bad = bad.assign(error=bad["error"].map(
                 lambda e: e.strip().splitlines()[-1] if isinstance(e, str) and e.strip() else ""))
@@ -305,7 +306,8 @@ def _problems(b: _Builder, sweep: Sweep):
                     "max_attempts; a later attempt may have succeeded)", digits=0)
     jobs = sweep.jobs
     if not jobs.empty and "error" in jobs:
-        failed = jobs[jobs["error"].notna() & (jobs["error"].astype(str).str.strip() != "")]
+        failed = jobs[jobs["error"].notna() & (jobs["error"].astype(str).str.strip() != "")
+                      & (jobs.get("status") != "pruned")]
         for row in failed.itertuples(index=False):
             b.code(str(row.error), f"Job {row.job_id} ({getattr(row, 'status', '?')}): "
                                    "last traceback")
