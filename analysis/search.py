@@ -22,6 +22,9 @@ from analysis.load import _connect, _tables, ledger_path
 BEST = 10
 """Rows of the best-trials table."""
 
+LEGEND_MAX = 20
+"""A plot with more legend entries (one per trial) drops its legend."""
+
 PARAMS = ("net", "layers", "width", "decay", "threshold", "surrogate", "surrogate_width")
 """The search space's parameter names, in table order (sweep.search.suggest)."""
 
@@ -113,8 +116,11 @@ def _figure(plot, *args, **kwargs):
         warnings.simplefilter("ignore")
         ax = plot(*args, **kwargs)
     ax = np.ravel(ax)[0] if isinstance(ax, np.ndarray) else ax
+    legend = ax.get_legend()
+    if legend is not None and len(legend.get_texts()) > LEGEND_MAX:
+        legend.remove()
     fig = ax.get_figure()
-    fig.set_size_inches(9, 5)
+    fig.set_size_inches(10, 5)
     fig.tight_layout()
     return fig
 
@@ -158,25 +164,32 @@ def section(b, trials: pd.DataFrame) -> None:
             b.figure(fig, fname, f"Study {name}: {caption}")
             plt.close(fig)
         complete = [t for t in study.trials if t.state.name == "COMPLETE"]
-        if len(complete) >= 2:
-            fig = _figure(vis.plot_param_importances, study,
-                          evaluator=PedAnovaImportanceEvaluator())
-            b.figure(fig, f"search_{name}_importances", f"Study {name}: parameter importances "
-                     "(PED-ANOVA: how much each parameter matters for reaching the best 10% of "
-                     "values; conditional parameters such as decay over the trials that have them).")
-            plt.close(fig)
-            snn = study_from_trials(rows[rows["params"].map(lambda p: p.get("net") == "snn")])
-            n_snn = sum(t.state.name == "COMPLETE" for t in snn.trials)
-            if n_snn >= 2 and len({t.params.get("net") for t in complete}) > 1:
-                fig = _figure(vis.plot_param_importances, snn,
-                              evaluator=PedAnovaImportanceEvaluator())
-                b.figure(fig, f"search_{name}_snn_importances",
-                         f"Study {name}: parameter importances among the {n_snn} complete SNN "
-                         "trials, neuron parameters included (PED-ANOVA).")
-                plt.close(fig)
-            fig = _figure(vis.plot_parallel_coordinate, study)
-            b.figure(fig, f"search_{name}_parallel", f"Study {name}: parallel coordinates of "
-                     "the complete trials (colour = value).")
-            plt.close(fig)
-        else:
+        if len(complete) < 2:
             b.para("Parameter importances and parallel coordinates need two complete trials.")
+            continue
+        fig = _figure(vis.plot_param_importances, study, evaluator=PedAnovaImportanceEvaluator())
+        b.figure(fig, f"search_{name}_importances", f"Study {name}: parameter importances "
+                 "(PED-ANOVA: how much each parameter matters for reaching the best 10% of "
+                 "values; conditional parameters such as decay over the trials that have them).")
+        plt.close(fig)
+        mixed = len({t.params.get("net") for t in complete}) > 1
+        # The SNN's neuron parameters do not exist for other nets: across nets
+        # only the shared axes, then the SNN trials with all of theirs.
+        shared = [p for p in ("net", "layers", "width") if all(p in t.params for t in complete)]
+        fig = _figure(vis.plot_parallel_coordinate, study, params=shared if mixed else None)
+        b.figure(fig, f"search_{name}_parallel", f"Study {name}: parallel coordinates of the "
+                 "complete trials (colour = value)" + (" over the parameters all nets share."
+                                                       if mixed else "."))
+        plt.close(fig)
+        snn = study_from_trials(rows[rows["params"].map(lambda p: p.get("net") == "snn")])
+        n_snn = sum(t.state.name == "COMPLETE" for t in snn.trials)
+        if mixed and n_snn >= 2:
+            fig = _figure(vis.plot_param_importances, snn, evaluator=PedAnovaImportanceEvaluator())
+            b.figure(fig, f"search_{name}_snn_importances", f"Study {name}: parameter importances "
+                     f"among the {n_snn} complete SNN trials, neuron parameters included "
+                     "(PED-ANOVA).")
+            plt.close(fig)
+            fig = _figure(vis.plot_parallel_coordinate, snn)
+            b.figure(fig, f"search_{name}_snn_parallel", f"Study {name}: parallel coordinates "
+                     f"of the {n_snn} complete SNN trials, neuron parameters included.")
+            plt.close(fig)
