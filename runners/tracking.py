@@ -52,6 +52,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 import torch
+import torch.utils.checkpoint
 from torch import nn
 
 from .envs.base import member_generators
@@ -90,6 +91,12 @@ class TrackingOptions:
     """Adam learning rate (Table 1: 1e-3)."""
     window: int = 0
     """BPTT window in samples; 0 = the whole signal (one step per minibatch)."""
+    recompute_chunk: int = 0
+    """Gradient checkpointing over time: keep only the membranes every this many
+    samples and recompute the rest in backward; 0 = off. Same gradients;
+    activation memory about chunk/window of plain BPTT (which keeps 5-8 floats
+    per neuron-step); time ~1.8x on this CPU ([512], K=1, chunk 50, loaded).
+    For K stacked wide members on a GPU, where memory binds first."""
     eval_window: int = 50
     """Time chunk of validation in samples (no gradient: bounds memory only, same result)."""
     eval_batch: int = 128
@@ -198,7 +205,20 @@ class TrackingSNN(nn.Module):
         """Zero membranes [K, batch, n_l] for every layer, readout last."""
         return [torch.zeros(self.members, batch, n, device=device) for n in [*self.topology, 1]]
 
-    def forward(self, x: torch.Tensor, state: list[torch.Tensor]) -> tuple[torch.Tensor, list[torch.Tensor]]:
+    def forward(self, x: torch.Tensor, state: list[torch.Tensor],
+                recompute_chunk: int = 0) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        if recompute_chunk and torch.is_grad_enabled() and x.shape[1] > recompute_chunk:
+            ys = []
+            for t0 in range(0, x.shape[1], recompute_chunk):
+                y, *state = torch.utils.checkpoint.checkpoint(
+                    self._run, x[:, t0:t0 + recompute_chunk], *state, use_reentrant=False)
+                ys.append(y)
+            return torch.cat(ys, 1), state
+        y, *state = self._run(x, *state)
+        return y, state
+
+    def _run(self, x: torch.Tensor, *state: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """forward without checkpointing; returns (y, *new_state) for torch.utils.checkpoint."""
         k, w, b = x.shape
         z = x.reshape(k, w * b, 1)  # [K, W*B, 1]: time-major rows
         new_state = []
@@ -212,7 +232,7 @@ class TrackingSNN(nn.Module):
                 outs.append(o)
             new_state.append(v)
             z = torch.stack(outs, dim=1).view(k, w * b, -1)
-        return z.view(k, w, b), new_state
+        return z.view(k, w, b), *new_state
 
 
 def build_tracking_model(spec: RunSpec, opts: TrackingOptions) -> TrackingSNN:
@@ -246,7 +266,7 @@ def train_epoch(model: TrackingSNN, opt: MemberAdam, train: torch.Tensor, perms:
         state = model.initial_state(idx.shape[1], train.device)
         for t0 in range(0, length, window):
             chunk = x[:, t0:t0 + window]
-            pred, state = model(chunk, state)
+            pred, state = model(chunk, state, opts.recompute_chunk)
             loss = member_mse(pred, chunk)  # [K]
             finite = torch.isfinite(loss)
             active &= finite

@@ -218,3 +218,16 @@ def test_tracking_grid_job_runs_end_to_end():
     job = next(j for j in expand(cfg) if j.net == "lsg" and j.topology == (2, 2))
     recs = run_group(job.spec)
     assert [r["seed"] for r in recs] == [0, 1] and all(r["status"] == "ok" for r in recs)
+
+
+def test_recompute_chunk_gives_the_same_gradients():
+    """Gradient checkpointing over time changes memory, not the arithmetic."""
+    grads = []
+    for chunk in (0, 7):
+        m = model("lsg", seeds=(0, 1), topology=(6, 5))
+        x = 2 * torch.randn(2, 30, 4, generator=torch.Generator().manual_seed(0))
+        y, state = m(x, m.initial_state(4, "cpu"), recompute_chunk=chunk)
+        (((y - x) ** 2).mean() + sum(v.sum() for v in state)).backward()
+        grads.append([p.grad.clone() for p in m.parameters()])
+    for a, b in zip(*grads):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
