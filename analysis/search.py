@@ -109,6 +109,20 @@ def best_trials(trials: pd.DataFrame, n: int = BEST) -> pd.DataFrame:
     return out[keep].reset_index(drop=True)
 
 
+def importance_evaluator():
+    """PED-ANOVA (Optuna's, no scikit-learn needed, unlike fANOVA), with ties
+    ordered by name: Optuna orders them by set iteration, which changes from
+    one process to the next, and the report's figures must not."""
+    from optuna.importance import PedAnovaImportanceEvaluator
+
+    class SortedPedAnova(PedAnovaImportanceEvaluator):
+        def evaluate(self, study, params=None, *, target=None):
+            out = super().evaluate(study, params, target=target)
+            return dict(sorted(out.items(), key=lambda kv: (-kv[1], kv[0])))
+
+    return SortedPedAnova()
+
+
 def _figure(plot, *args, **kwargs):
     """An optuna matplotlib plot as its Figure (they return Axes, or an array
     of Axes), with Optuna's experimental-API warning silenced."""
@@ -130,7 +144,6 @@ def section(b, trials: pd.DataFrame) -> None:
     _Builder: heading / para / table / figure), one subsection per study."""
     import matplotlib.pyplot as plt
     import optuna.visualization.matplotlib as vis
-    from optuna.importance import PedAnovaImportanceEvaluator
 
     b.heading("Architecture search (Optuna)")
     for (sweep, name), rows in trials.groupby(["sweep", "study"], sort=True):
@@ -167,7 +180,7 @@ def section(b, trials: pd.DataFrame) -> None:
         if len(complete) < 2:
             b.para("Parameter importances and parallel coordinates need two complete trials.")
             continue
-        fig = _figure(vis.plot_param_importances, study, evaluator=PedAnovaImportanceEvaluator())
+        fig = _figure(vis.plot_param_importances, study, evaluator=importance_evaluator())
         b.figure(fig, f"search_{name}_importances", f"Study {name}: parameter importances "
                  "(PED-ANOVA: how much each parameter matters for reaching the best 10% of "
                  "values; conditional parameters such as decay over the trials that have them).")
@@ -184,7 +197,7 @@ def section(b, trials: pd.DataFrame) -> None:
         snn = study_from_trials(rows[rows["params"].map(lambda p: p.get("net") == "snn")])
         n_snn = sum(t.state.name == "COMPLETE" for t in snn.trials)
         if mixed and n_snn >= 2:
-            fig = _figure(vis.plot_param_importances, snn, evaluator=PedAnovaImportanceEvaluator())
+            fig = _figure(vis.plot_param_importances, snn, evaluator=importance_evaluator())
             b.figure(fig, f"search_{name}_snn_importances", f"Study {name}: parameter importances "
                      f"among the {n_snn} complete SNN trials, neuron parameters included "
                      "(PED-ANOVA).")

@@ -167,3 +167,30 @@ def test_ray_workers_report_to_the_trial_and_prune_it(tmp_path):
     s = study(tmp_path)
     assert states(s) == ["PRUNED", "PRUNED"] and s.trials[0].intermediate_values == {1: 1.0}
     assert query(tmp_path, "SELECT DISTINCT outcome FROM attempts") == [("pruned",)]
+
+
+def test_best_trials_table_and_state_counts():
+    """analysis.search on hand-made rows: complete trials only, best first,
+    parameter columns only where some trial has them."""
+    import pandas as pd
+
+    from analysis.search import best_trials, state_counts
+
+    rows = pd.DataFrame([
+        {"number": 0, "state": "COMPLETE", "value": 10.0, "params": {"net": "ann", "layers": 1, "width": 8},
+         "user_attrs": {}, "direction": "maximize"},
+        {"number": 1, "state": "COMPLETE", "value": 30.0, "user_attrs": {}, "direction": "maximize",
+         "params": {"net": "snn", "layers": 2, "width": 4, "decay": 0.2, "threshold": 0.5,
+                    "surrogate": "sigmoid", "surrogate_width": 0.5}},
+        {"number": 2, "state": "PRUNED", "value": 99.0, "params": {"net": "ann", "layers": 1, "width": 2},
+         "user_attrs": {}, "direction": "maximize"},
+        {"number": 3, "state": "FAIL", "value": None, "params": {"net": "ann", "layers": 4, "width": 2},
+         "user_attrs": {"interrupted": True}, "direction": "maximize"},
+    ])
+    best = best_trials(rows)
+    assert list(best["trial"]) == [1, 0] and list(best["value"]) == [30.0, 10.0]
+    assert list(best.columns) == ["trial", "value", "net", "layers", "width", "decay", "threshold",
+                                  "surrogate", "surrogate_width"]
+    assert pd.isna(best.loc[1, "decay"])
+    assert list(best_trials(rows.assign(direction="minimize"))["trial"]) == [0, 1]
+    assert state_counts(rows) == {"COMPLETE": 2, "INTERRUPTED": 1, "PRUNED": 1}
