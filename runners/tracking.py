@@ -276,7 +276,8 @@ def train_epoch(model: TrackingSNN, opt: MemberAdam, train: torch.Tensor, perms:
             torch.where(active, loss, torch.zeros_like(loss)).sum().backward()
             opt.step(active)
             state = [v.detach() for v in state]
-            total += torch.where(finite, loss.detach(), torch.full_like(loss, math.nan))
+            # A diverged member's epoch loss is NaN (None in the curve) from then on.
+            total += torch.where(active, loss.detach(), torch.full_like(loss, math.nan))
             steps += 1
     return total / steps
 
