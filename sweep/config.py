@@ -119,6 +119,10 @@ class SearchConfig:
     """PPO updates a trial runs before it may be pruned (n_warmup_steps); >= 0."""
     prune_below: float = 0.0
     """threshold: prune a trial whose median training return falls below this."""
+    report_every: int = 1
+    """The running job reports its training return to the trial every N PPO
+    updates; >= 1. Each report appends to the journal with an fsync (~7 ms on
+    this VM), against ~60 ms for a small Cartpole update at the paper's budget."""
     nets: list[str] = field(default_factory=lambda: ["ann", "snn"])
     """Network types to choose from; a subset of task.nets."""
     layers: list[int] = field(default_factory=lambda: [1, 4])
@@ -287,6 +291,7 @@ def _validate_search(c: SweepConfig) -> None:
     _at_least("search.startup_trials", s.startup_trials, 0)
     _at_least("search.pruner_startup_trials", s.pruner_startup_trials, 0)
     _at_least("search.pruner_warmup_updates", s.pruner_warmup_updates, 0)
+    _at_least("search.report_every", s.report_every, 1)
     if s.sampler not in SAMPLERS:
         _bad("search.sampler", repr(s.sampler), SAMPLERS)
     if s.pruner not in PRUNERS:

@@ -49,7 +49,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from sweep import driver
+from sweep import driver, executors
 from sweep.config import SearchConfig, SweepConfig
 from sweep.expand import Job, Run, job_id, job_spec, run_id
 from sweep.ledger import FILENAME, Ledger, last_line
@@ -189,8 +189,8 @@ def make_pruner(s: SearchConfig):
 
 
 def pruning_hook(ref: dict[str, Any], on_update: Callable | None) -> Callable:
-    """``on_update`` for a trial's job, run inside the worker: after each PPO
-    update, report the median over members of ``row["episode_return"]`` (the
+    """``on_update`` for a trial's job, run inside the worker: every
+    ``search.report_every`` PPO updates, report the median over members of ``row["episode_return"]`` (the
     returns of episodes that ended during the update; NaN entries are left
     out, and an update where none ended reports nothing) to the trial, and
     raise ``optuna.TrialPruned`` if the pruner says so."""
@@ -202,6 +202,8 @@ def pruning_hook(ref: dict[str, Any], on_update: Callable | None) -> Callable:
         nonlocal trial
         if on_update is not None:
             on_update(update, row)
+        if update % ref["search"]["report_every"]:
+            return
         values = [float(v) for v in row.get("episode_return", ()) if v is not None and math.isfinite(v)]
         if not values:
             return
@@ -356,7 +358,7 @@ def _run_locked(cfg: SweepConfig, argv: list[str], sweep_dir: Path, study_name: 
     store = storage(sweep_dir / JOURNAL)
     existing = len(optuna.load_study(study_name=study_name, storage=store).trials) \
         if study_name in optuna.get_all_study_names(store) else 0
-    workers = driver.executors.placement(cfg, cfg.search.n_trials).workers
+    workers = executors.placement(cfg, cfg.search.n_trials).workers
     study = optuna.create_study(study_name=study_name, storage=store, direction=DIRECTION,
                                 load_if_exists=True, pruner=make_pruner(cfg.search),
                                 sampler=make_sampler(cfg.search, existing, parallel=workers != 1))

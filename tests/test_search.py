@@ -18,7 +18,7 @@ from sweep.search import JOURNAL, storage, suggest
 
 TINY = ["+experiment=cartpole_search", "seeds=2", "ppo.envs=16", "ppo.rollouts=8", "ppo.updates=3",
         "ppo.learning_epochs=2", "ppo.eval_envs=4", "search.widths=[2,16]", "executor.workers=2",
-        "progress=false"]
+        "search.report_every=1", "progress=false"]
 
 
 def search(tmp_path, *overrides, runner=None) -> int:

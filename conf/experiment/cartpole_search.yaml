@@ -12,3 +12,4 @@ seeds: 3                  # seeds per trial, stacked in its job
 search:
   enabled: true
   n_trials: 50
+  report_every: 5         # a report costs ~7 ms, a small net's update ~60 ms (2026-12, this CPU)

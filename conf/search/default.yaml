@@ -11,6 +11,7 @@ pruner: median            # median | threshold | none
 pruner_startup_trials: 5  # median: complete trials before anything is pruned
 pruner_warmup_updates: 10 # updates a trial runs before it may be pruned
 prune_below: 0.0          # threshold pruner only
+report_every: 1           # updates between reports to the trial (each ~7 ms: an fsync of the journal)
 nets: [ann, snn]
 layers: [1, 4]            # issue 8: depth 1-4 (the paper's grid: 1, 2, 4)
 widths: [2, 2048]         # issue 8: width 2-2048, log scale (the paper's grid: 2..2048)
