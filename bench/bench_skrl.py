@@ -7,11 +7,17 @@ Gymnasium vector env wrapped by skrl's GymnasiumWrapper) and trains with its
 SequentialTrainer, as the paper did. Seeds alternate which library goes
 first, so load drifts hit both. Both are evaluated by the same routine
 (:func:`evaluate`: deterministic mean action, one 500-step episode in each of
-512 fresh envs seeded seed + 10000). Prints seconds per update (split into
-update and rollout), the evaluation returns and the ratios.
+512 fresh envs seeded seed + 10000).
+
+Prints seconds per update in wall time and in CPU time of the process (1
+thread, so CPU time is the work itself; on shared cores wall time also holds
+what other processes took), split into the PPO update and the rollout; ours
+with all seeds stacked in one job (per seed); the evaluation returns; the
+ratios; and a teacher-forced check (:func:`check_same_update`) that both
+libraries compute the same update from the same state and rollout.
 Target: ours >= 1.5x faster per update at an equal return (within 5%).
 
-    python bench/bench_skrl.py [--seeds 5] [--updates 100] [--threads 1] [--quick]
+    python bench/bench_skrl.py [--seeds 5] [--updates 100] [--threads 1] [--quick] [--check-seed 1]
 """
 from __future__ import annotations
 

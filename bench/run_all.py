@@ -66,8 +66,9 @@ def scripts(only: list[str]) -> list[Path]:
 
 
 def title(path: Path) -> str:
-    doc = ast.get_docstring(ast.parse(path.read_text())) or ""
-    return doc.strip().splitlines()[0] if doc.strip() else path.stem
+    """The first paragraph of the script's docstring, on one line."""
+    doc = (ast.get_docstring(ast.parse(path.read_text())) or "").strip()
+    return " ".join(doc.split("\n\n")[0].split()) if doc else path.stem
 
 
 def versions() -> str:
@@ -109,12 +110,13 @@ def run(path: Path, args: list[str], timeout: float) -> dict:
             "load": (load0, os.getloadavg()[0])}
 
 
-RATIO = re.compile(r"ratio|speed-?up|\d(\.\d+)?x\b", re.IGNORECASE)
+RATIO = re.compile(r"ratio|speed-?up|\d(\.\d+)?x\b|\S / \S.*\d%", re.IGNORECASE)
+HEADING = re.compile(r"^(#{1,4}) (.*)$")
 
 
 def ratio_lines(stdout: str) -> list[str]:
     """The lines outside tables that state a ratio against a peer."""
-    return [line.strip() for line in stdout.splitlines()
+    return [" ".join(line.split()) for line in stdout.splitlines()
             if line.strip() and not line.lstrip().startswith("|") and RATIO.search(line)]
 
 
@@ -136,7 +138,11 @@ def as_markdown(stdout: str) -> str:
         if table:
             blocks.append("\n".join(table))
             table = []
-        if line.strip():
+        heading = HEADING.match(line.strip())
+        if heading:  # a script's own heading, nested under its section
+            flush()
+            blocks.append(f"###{heading.group(1)[1:]} {heading.group(2)}")
+        elif line.strip():
             text.append(line.rstrip())
         else:
             flush()
