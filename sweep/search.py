@@ -299,22 +299,27 @@ def record_trial(ledger: Ledger, study, number: int) -> None:
 
 def fail_interrupted(cfg: SweepConfig, study, ledger: Ledger, now: float) -> int:
     """Trials left RUNNING by a driver that died: FAIL them (marked
-    ``interrupted``, not counted against n_trials), mark their ledger runs
-    failed, and enqueue their params to run again as new trials."""
+    ``interrupted``, not counted against n_trials); those whose job had
+    started get their ledger runs marked failed and their params enqueued to
+    run again as new trials (one killed while its params were drawn has none)."""
     import optuna
 
     stale = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
     for t in stale:
         study._storage.set_trial_user_attr(t._trial_id, "interrupted", True)
         study.tell(t.number, state=optuna.trial.TrialState.FAIL)
-        study.enqueue_trial(t.params, user_attrs={"retry_of": t.number}, skip_if_exists=False)
-        job = trial_job(cfg, t.number, t.params, None)
-        ledger.fail_attempt(job, ledger.attempts_so_far(job.job_id), "worker_died",
-                            "the driver stopped before this trial finished; its params run again "
-                            "as a new trial", "", now, final=True)
+        if "job_id" not in t.user_attrs:
+            # killed while the trial's params were being drawn: no job ran, nothing to rerun
+            log.info("resume: trial %d was being asked when the last driver stopped; failed", t.number)
+        else:
+            study.enqueue_trial(t.params, user_attrs={"retry_of": t.number}, skip_if_exists=False)
+            job = trial_job(cfg, t.number, t.params, None)
+            ledger.fail_attempt(job, ledger.attempts_so_far(job.job_id), "worker_died",
+                                "the driver stopped before this trial finished; its params run "
+                                "again as a new trial", "", now, final=True)
+            log.info("resume: trial %d was running when the last driver stopped; failed and "
+                     "re-enqueued", t.number)
         record_trial(ledger, study, t.number)
-        log.info("resume: trial %d was running when the last driver stopped; failed and re-enqueued",
-                 t.number)
     return len(stale)
 
 

@@ -145,15 +145,17 @@ def test_trials_left_running_by_a_killed_driver_run_again(tmp_path):
     run fails it (not counted) and runs its params again as a new trial."""
     assert search(tmp_path, "search.n_trials=1", runner="fake") == 0
     s = study(tmp_path)
-    stale = s.ask()  # what a SIGKILLed driver leaves behind
+    stale = s.ask()  # what a SIGKILLed driver leaves behind: a trial whose job runs,
     params = suggest(stale, load(TINY).search)
+    stale.set_user_attr("job_id", "t0001.cartpole.job")
+    s.ask().suggest_categorical("net", ["ann", "snn"])  # and one killed while being asked
     assert search(tmp_path, "search.n_trials=2", runner="fake") == 0
     s = study(tmp_path)
-    assert states(s) == ["COMPLETE", "FAIL", "COMPLETE"]
-    assert s.trials[1].user_attrs["interrupted"] is True
-    assert s.trials[2].params == params and s.trials[2].user_attrs["retry_of"] == 1
+    assert states(s) == ["COMPLETE", "FAIL", "FAIL", "COMPLETE"]
+    assert s.trials[1].user_attrs["interrupted"] is True and s.trials[2].user_attrs["interrupted"]
+    assert s.trials[3].params == params and s.trials[3].user_attrs["retry_of"] == 1
     assert query(tmp_path, "SELECT number, state FROM trials ORDER BY number") == [
-        (0, "COMPLETE"), (1, "FAIL"), (2, "COMPLETE")]
+        (0, "COMPLETE"), (1, "FAIL"), (2, "FAIL"), (3, "COMPLETE")]
 
 
 def test_ray_workers_report_to_the_trial_and_prune_it(tmp_path):
@@ -194,3 +196,46 @@ def test_best_trials_table_and_state_counts():
     assert pd.isna(best.loc[1, "decay"])
     assert list(best_trials(rows.assign(direction="minimize"))["trial"]) == [0, 1]
     assert state_counts(rows) == {"COMPLETE": 2, "INTERRUPTED": 1, "PRUNED": 1}
+
+
+def test_sigkilled_driver_then_rerun_finishes_the_study(tmp_path):
+    """A real SIGKILL of the driver while trials run; the same command again
+    fails them (not counted), reruns their params and completes the study."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = Path(__file__).resolve().parents[1]
+    args = [sys.executable, "-m", "sweep", *TINY, f"results_dir={tmp_path / 'sweep'}", "report=false",
+            "runner=tests.sweep_runners:fake", "+task.options.sleep=3", "search.n_trials=3"]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    driver = subprocess.Popen(args, cwd=root, env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    deadline, running = time.monotonic() + 120, []
+    while time.monotonic() < deadline and not running:
+        time.sleep(0.2)
+        try:
+            running = query(tmp_path, "SELECT job_id FROM attempts WHERE finished_at IS NULL")
+        except sqlite3.OperationalError:  # no ledger or schema yet
+            pass
+    assert running and driver.poll() is None, "the study finished before it could be killed"
+    driver.send_signal(signal.SIGKILL)
+    driver.wait()
+
+    rerun = subprocess.run(args, cwd=root, env=env, capture_output=True, text=True, timeout=300)
+    assert rerun.returncode == 0, rerun.stderr
+    s = study(tmp_path)
+    interrupted = [t for t in s.trials if t.user_attrs.get("interrupted")]
+    assert interrupted and all(t.state.name == "FAIL" for t in interrupted)
+    started = [t for t in interrupted if "job_id" in t.user_attrs]  # others: killed mid-ask
+    retries = {t.user_attrs["retry_of"]: t for t in s.trials if "retry_of" in t.user_attrs}
+    assert started and sorted(retries) == [t.number for t in started]
+    assert all(retries[t.number].params == t.params and retries[t.number].state.name == "COMPLETE"
+               for t in started)
+    assert sum(t.state.name == "COMPLETE" for t in s.trials) == 3
+    for t in started:
+        reasons = query(tmp_path, "SELECT DISTINCT status, reason FROM runs WHERE job_id = ?",
+                        t.user_attrs["job_id"])
+        assert [r[0] for r in reasons] == ["failed"] and "driver stopped" in reasons[0][1]
