@@ -4,9 +4,9 @@
 # 2026-12-13: 54 min with the load average at 8-14 from other jobs, i.e. about
 # 0.3 of a core per worker; per run then: SNN 130-280 s, PopSAN 350-560 s,
 # PopSAN ~2.5x SNN at the same topology): fewer seeds, envs, updates and
-# evaluation envs than
-# antv4_popsan, and only PopSAN's own 256 width (512 costs several times more
-# per PopSAN update here). Everything else, PPO included, is antv4_popsan's.
+# evaluation envs than antv4_popsan, and only PopSAN's own 256 width (512
+# costs several times more per PopSAN update here). Everything else, PPO
+# included, is antv4_popsan's.
 # At this budget (82 k transitions per run against the paper's 32.8 M) neither
 # net has learned to walk: its ratios show the pipeline, not the paper's result.
 defaults:
