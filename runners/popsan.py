@@ -52,10 +52,6 @@ from .networks import ActorCritic, StackedLinear
 from .spec import PopSANConfig
 from .surrogates import spike
 
-ENCODER_THRESHOLD = 0.999
-"""Accumulator threshold of the regular-spike encoder (Tang et al.'s ENCODER_REGULAR_VTH)."""
-SURROGATE_WIDTH = 1.0
-"""Rectangular width a: window |v - threshold| < a/2 = 0.5 (their SPIKE_PSEUDO_GRAD_WINDOW), height 1/a = 1."""
 
 
 class _StraightThroughSpike(torch.autograd.Function):
@@ -70,7 +66,7 @@ class _StraightThroughSpike(torch.autograd.Function):
         return grad, None
 
 
-def regular_spikes(act: torch.Tensor, ticks: int) -> torch.Tensor:
+def regular_spikes(act: torch.Tensor, ticks: int, threshold: float = 0.999) -> torch.Tensor:
     """Deterministic spike trains of activations: act [K, B, n] -> spikes [K, T, B, n].
 
     u += act; s = [u > 0.999]; u -= 0.999 s, from u = 0, with the straight-through
@@ -80,8 +76,8 @@ def regular_spikes(act: torch.Tensor, ticks: int) -> torch.Tensor:
     spikes = []
     for _ in range(ticks):
         u = u + act
-        s = _StraightThroughSpike.apply(u, ENCODER_THRESHOLD)
-        u = u - ENCODER_THRESHOLD * s   # the residue carries over to the next tick
+        s = _StraightThroughSpike.apply(u, threshold)
+        u = u - threshold * s   # the residue carries over to the next tick
         spikes.append(s)
     return torch.stack(spikes, dim=1)
 
@@ -98,6 +94,7 @@ class PopulationEncoder(nn.Module):
         self.mean = nn.Parameter(means.expand(members, obs_dim, cfg.pop_size).clone())
         self.std = nn.Parameter(torch.full((members, obs_dim, cfg.pop_size), float(cfg.std)))
         self.ticks = cfg.ticks
+        self.threshold = cfg.encoder_threshold
 
     def activations(self, obs: torch.Tensor) -> torch.Tensor:
         """obs: [K, B, obs_dim] -> receptive-field activations [K, B, obs_dim * pop_size],
@@ -108,7 +105,7 @@ class PopulationEncoder(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """obs: [K, B, obs_dim] -> spike trains [K, T, B, obs_dim * pop_size]."""
-        return regular_spikes(self.activations(obs), self.ticks)
+        return regular_spikes(self.activations(obs), self.ticks, self.threshold)
 
 
 class PopulationDecoder(nn.Module):
@@ -166,7 +163,7 @@ class PopSAN(ActorCritic):
         cfg = self.cfg
         c = cfg.current_decay * c + syn
         v = cfg.voltage_decay * v * (1 - s) + c
-        return c, v, spike(v - cfg.threshold, "rectangular", SURROGATE_WIDTH)
+        return c, v, spike(v - cfg.threshold, "rectangular", cfg.surrogate_width)
 
     def actor_rates(self, obs: torch.Tensor) -> torch.Tensor:
         """obs: [K, B, obs_dim] -> output-population firing rates [K, B, A * out_pop].

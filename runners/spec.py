@@ -103,6 +103,10 @@ class PopSANConfig:
     current_decay: float = 0.5
     voltage_decay: float = 0.75
     threshold: float = 0.5
+    encoder_threshold: float = 0.999
+    """Accumulator threshold of the regular-spike encoder (Tang et al.'s ENCODER_REGULAR_VTH)."""
+    surrogate_width: float = 1.0
+    """Rectangular pseudo-gradient window |v - v_thr| < width/2, height 1/width (SPEC §5: 1)."""
     critic: list[int] = field(default_factory=lambda: [256, 256])
     """Hidden widths of the ANN (ReLU) critic."""
 

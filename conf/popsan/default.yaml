@@ -8,4 +8,6 @@ ticks: 5                  # SPEC §5: T = 5
 current_decay: 0.5        # SPEC §5
 voltage_decay: 0.75       # SPEC §5
 threshold: 0.5            # SPEC §5
+encoder_threshold: 0.999  # SPEC §5: encoder spikes when the accumulator exceeds 0.999
+surrogate_width: 1.0      # SPEC §5: pseudo-gradient window |v - 0.5| < 0.5, height 1
 critic: [256, 256]        # SPEC §5: ANN critic (256, 256, ReLU)
