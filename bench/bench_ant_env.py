@@ -42,36 +42,52 @@ from runners.envs import ant, ant_v4  # noqa: E402
 
 
 def interleaved(rows: dict, repeats: int) -> tuple[dict[str, float], dict[str, float]]:
-    """rows: name -> (fn, work). Runs every row once per round, `repeats` rounds,
-    so drifting load from other processes hits all rows alike. Returns
-    (wall rate, CPU rate) per row from its fastest round: work per wall second,
-    and work per CPU-second of this process (all its threads; a load-independent
-    view of the cost; meaningless for subprocess envs)."""
+    """rows: name -> (setup, fn, work). Runs every row once per round (setup
+    untimed, then fn timed), `repeats` rounds, so drifting load from other
+    processes hits all rows alike. Returns (wall rate, CPU rate) per row from
+    its fastest round: work per wall second, and work per CPU-second of this
+    process (all its threads; a load-independent view of the cost; meaningless
+    for subprocess envs)."""
     best = {k: (float("inf"), float("inf")) for k in rows}
     for _ in range(repeats):
-        for k, (fn, _) in rows.items():
+        for k, (setup, fn, _) in rows.items():
+            setup()
             c0, t0 = time.process_time(), time.perf_counter()
             fn()
             wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             if wall < best[k][0]:
                 best[k] = (wall, cpu)
-    wall = {k: rows[k][1] / best[k][0] for k in rows}
-    cpu = {k: rows[k][1] / max(best[k][1], 1e-9) for k in rows}
+    wall = {k: rows[k][2] / best[k][0] for k in rows}
+    cpu = {k: rows[k][2] / max(best[k][1], 1e-9) for k in rows}
     return wall, cpu
 
 
-def ours(mod, envs, steps, threads, policy=None):
-    """(env, fn): `steps` control steps of our env with random actions, and
-    with the policy's inference in the loop when one is given."""
+def nothing():
+    pass
+
+
+def landed_env(mod, envs, threads, warmup):
+    """An env and the state its envs reach after `warmup` random steps: the
+    Ant-v4 starts in the air, and contact-free steps are cheaper, so every
+    physics row starts from these same landed states."""
     env = mod.make([0], envs, "cpu", nthread=threads)
-    obs = env.reset()
-    g = torch.Generator().manual_seed(0)
-    actions = [torch.rand(1, envs, env.act_dim, generator=g) * 2 - 1 for _ in range(steps)]
-    state = policy.initial_state(envs, "cpu") if policy is not None else None
+    env.reset()
+    g = torch.Generator().manual_seed(1)
+    for _ in range(warmup):
+        env.step(torch.rand(1, envs, env.act_dim, generator=g) * 2 - 1)
+    return env, env.qpos.clone(), env.qvel.clone()
+
+
+def ours(env, ctrl, policy=None):
+    """Our env for ctrl.shape[1] control steps of the actions ctrl [S, T, nu]
+    (with the policy's inference in the loop, its mean shifted by ctrl, when given)."""
+    acts = torch.from_numpy(ctrl).float().permute(1, 0, 2)[:, None]  # [T, 1, S, nu]
+    obs = env.final_obs.clone()
+    state = policy.initial_state(env.envs, "cpu") if policy is not None else None
 
     def run():
         nonlocal obs, state
-        for a in actions:
+        for a in acts:
             if policy is not None:
                 with torch.no_grad():
                     mean, _, state = policy(obs, state)
@@ -80,52 +96,48 @@ def ours(mod, envs, steps, threads, policy=None):
             if policy is not None:
                 state = state * ~(term | trunc)[..., None]
 
-    env.step(actions[0])  # warm-up
-    return env, run
+    return run
 
 
-def bare_batch(env, steps):
+def bare_batch(env, ctrl):
     """The same Batch as our env, stepped bare: physics plus its own copy-out."""
     sim = env.sim
-    ctrl = np.random.default_rng(0).uniform(-1, 1, (sim.nsim, env.model.nu))
 
     def run():
-        for _ in range(steps):
-            sim._ctrl[:] = ctrl
+        for t in range(ctrl.shape[1]):
+            sim._ctrl[:] = ctrl[:, t]
             sim.batch.step(nstep=sim.nstep)
 
     return run
 
 
-def _states(env):
-    """[S, nstate] full-physics states of the env's simulations, now."""
-    m = env.model
-    d = mujoco.MjData(m)
+def _states(model, qpos, qvel):
+    """[S, nstate] full-physics states from qpos [S, nq], qvel [S, nv]."""
+    d = mujoco.MjData(model)
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    out = np.empty((env.sim.nsim, mujoco.mj_stateSize(m, spec)))
-    q, v = env.sim.qpos.numpy(), env.sim.qvel.numpy()
-    for i in range(env.sim.nsim):
-        d.qpos[:], d.qvel[:] = q[i], v[i]
-        mujoco.mj_getState(m, d, out[i], spec)
+    out = np.empty((qpos.shape[0], mujoco.mj_stateSize(model, spec)))
+    for i in range(qpos.shape[0]):
+        d.qpos[:], d.qvel[:] = qpos[i], qvel[i]
+        mujoco.mj_getState(model, d, out[i], spec)
     return out
 
 
-def with_rollout(env, steps, threads, r: rollout.Rollout):
+def with_rollout(env, qpos, qvel, ctrl, threads, r: rollout.Rollout):
     """(one call per control step, one open-loop call) with mujoco.rollout,
-    from the env's current states."""
-    m, n, nstep = env.model, env.sim.nsim, env.sim.nstep
+    from the given states, with the actions ctrl [S, T, nu] held per substep."""
+    m, nstep = env.model, env.sim.nstep
     datas = [mujoco.MjData(m) for _ in range(threads)]
-    x0 = _states(env)
-    ctrl = np.random.default_rng(0).uniform(-1, 1, (n, steps * nstep, m.nu))
+    x0 = _states(m, qpos.reshape(-1, m.nq).numpy(), qvel.reshape(-1, m.nv).numpy())
+    sub = np.repeat(ctrl, nstep, axis=1)  # [S, T * nstep, nu]
 
     def per_step():
         x = x0
-        for t in range(steps):
-            st, _ = r.rollout(m, datas, x, ctrl[:, t * nstep:(t + 1) * nstep], nstep=nstep)
+        for t in range(ctrl.shape[1]):
+            st, _ = r.rollout(m, datas, x, sub[:, t * nstep:(t + 1) * nstep], nstep=nstep)
             x = st[:, -1]
 
     def open_loop():
-        r.rollout(m, datas, x0, ctrl, nstep=steps * nstep)
+        r.rollout(m, datas, x0, sub, nstep=sub.shape[1])
 
     return per_step, open_loop
 
@@ -156,6 +168,7 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--steps", type=int, default=10, help="control steps per timed run")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--warmup", type=int, default=20, help="random steps to land the ants first")
     ap.add_argument("--no-policy", action="store_true", help="skip the SNN [64] row")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
@@ -165,24 +178,31 @@ def main(argv=None):
           f"best of {args.repeats}; load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
 
     work = args.envs * args.steps
-    env, run_ours = ours(mod, args.envs, args.steps, args.threads)
+    env, q0, v0 = landed_env(mod, args.envs, args.threads, args.warmup)
+    ctrl = np.random.default_rng(0).uniform(-1, 1, (args.envs, args.steps, env.act_dim))
+
+    def restore():
+        env.set_state(q0, v0)
+
     r = rollout.Rollout(nthread=args.threads)
-    per_step, open_loop = with_rollout(env, args.steps, args.threads, r)
-    timed = {"ours": (run_ours, work), "batch.step": (bare_batch(env, args.steps), work),
-             "rollout/step": (per_step, work), "physics limit": (open_loop, work)}
+    per_step, open_loop = with_rollout(env, q0, v0, ctrl, args.threads, r)
+    timed = {"ours": (restore, ours(env, ctrl), work),
+             "batch.step": (restore, bare_batch(env, ctrl), work),
+             "rollout/step": (nothing, per_step, work),
+             "physics limit": (nothing, open_loop, work)}
     if not args.no_policy:
         from runners.envs.base import member_generators
         from runners.networks import build_model
 
         snn = build_model("snn", 1, env.obs_dim, env.act_dim, [64], member_generators([0], "cpu", 2))
-        timed["ours+SNN[64]"] = (ours(mod, args.envs, args.steps, args.threads, policy=snn)[1], work)
+        timed["ours+SNN[64]"] = (restore, ours(env, 0.3 * ctrl, policy=snn), work)
     vecs = []
     if args.task == "ant_v4":
         gym_steps = {"sync": max(args.steps, 20), "async": 300}
         for kind, n, name in (("sync", 64, "gym Sync(64)"), ("async", 2, "gym Async(2)")):
             vec, fn = gymnasium_vec(kind, n, gym_steps[kind])
             vecs.append(vec)
-            timed[name] = (fn, n * gym_steps[kind])
+            timed[name] = (nothing, fn, n * gym_steps[kind])
     rows, cpu_rates = interleaved(timed, args.repeats)
     for vec in vecs:
         vec.close()
