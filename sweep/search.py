@@ -232,7 +232,6 @@ class TrialFeed(driver.Feed):
         self.cfg, self.study, self.ledger = cfg, study, ledger
         self.left = to_ask
         self.size = to_ask
-        self.outcomes = {"COMPLETE": 0, "PRUNED": 0, "FAIL": 0}
 
     def waiting(self) -> bool:
         return bool(self.queue) or self.left > 0
@@ -274,7 +273,6 @@ class TrialFeed(driver.Feed):
 
     def _tell(self, job: TrialJob, state, why: str, value: float | None = None) -> None:
         self.study.tell(job.number, value, state=state)
-        self.outcomes[state.name] += 1
         record_trial(self.ledger, self.study, job.number)
         log.info("trial %d %s: %s", job.number, state.name, why)
 
@@ -283,8 +281,7 @@ def record_trial(ledger: Ledger, study, number: int) -> None:
     """Mirror one trial of the study into the ledger's ``trials`` table."""
     from optuna.distributions import distribution_to_json
 
-    t = study._storage.get_trial(study._storage.get_trial_id_from_study_id_trial_number(
-        study._study_id, number))
+    t = study.get_trials(deepcopy=False)[number]  # numbers are 0..n-1 in order
     ledger.con.execute(
         "INSERT OR REPLACE INTO trials (study, number, job_id, state, value, params, distributions, "
         "intermediate, user_attrs, started_at, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -306,7 +303,7 @@ def fail_interrupted(cfg: SweepConfig, study, ledger: Ledger, now: float) -> int
 
     stale = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
     for t in stale:
-        study._storage.set_trial_user_attr(t._trial_id, "interrupted", True)
+        optuna.trial.Trial(study, t._trial_id).set_user_attr("interrupted", True)
         study.tell(t.number, state=optuna.trial.TrialState.FAIL)
         if "job_id" not in t.user_attrs:
             # killed while the trial's params were being drawn: no job ran, nothing to rerun
