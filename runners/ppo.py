@@ -120,6 +120,8 @@ class PPO:
         self.opt = MemberAdam(list(model.parameters()), torch.full((k,), cfg.learning_rate, device=device))
         self.active = torch.ones(k, dtype=torch.bool, device=device)
         self.reasons: list[str | None] = [None] * k
+        # Fixed minibatch shapes: one compiled graph per run (cached on disk across runs).
+        self.loss = torch.compile(self._loss, dynamic=False) if cfg.compile else self._loss
 
     # -- acting -----------------------------------------------------------
     def policy(self, obs: torch.Tensor, state: torch.Tensor):
@@ -209,7 +211,7 @@ class PPO:
                 if epoch == 0:
                     # skrl updates the observation scaler on each minibatch of the first epoch.
                     self.obs_scaler.update(obs[:, :, sl].transpose(0, 1).reshape(k, -1, obs.shape[-1]))
-                losses = self._loss(obs[:, :, sl], state0[:, sl], dones[:, :, sl], acts[:, :, sl],
+                losses = self.loss(obs[:, :, sl], state0[:, sl], dones[:, :, sl], acts[:, :, sl],
                                     old_logp[:, :, sl], values_n[:, :, sl], returns_n[:, :, sl], adv[:, :, sl])
                 total = losses["policy_loss"] + cfg.value_loss_scale * losses["value_loss"] \
                     - cfg.entropy_scale * losses["entropy"]

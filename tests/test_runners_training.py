@@ -148,3 +148,13 @@ def test_update_recomputes_the_rollout_from_stored_state(bptt):
         losses = agent._loss(seq(roll.obs), seq(roll.state)[0], seq(roll.dones), seq(roll.actions),
                              seq(roll.log_prob), zeros, zeros, zeros)
     assert losses["kl"].abs().max() < 1e-6
+
+
+@pytest.mark.slow
+def test_compiled_loss_trains_like_eager():
+    """ppo.compile only fuses kernels: the same run, compiled, gives the same curve."""
+    eager = run_group(RunSpec(task="cartpole", net="snn", topology=[16], seeds=[0], ppo=PPOConfig(**TINY)))[0]
+    comp = run_group(RunSpec(task="cartpole", net="snn", topology=[16], seeds=[0],
+                             ppo=PPOConfig(**TINY, compile=True)))[0]
+    assert comp["curve"]["policy_loss"] == pytest.approx(eager["curve"]["policy_loss"], rel=1e-3, abs=1e-5)
+    assert comp["eval_return"] == pytest.approx(eager["eval_return"], rel=1e-3)
