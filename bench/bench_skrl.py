@@ -17,7 +17,7 @@ ratios; and a teacher-forced check (:func:`check_same_update`) that both
 libraries compute the same update from the same state and rollout.
 Target: ours >= 1.5x faster per update at an equal return (within 5%).
 
-    python bench/bench_skrl.py [--seeds 5] [--updates 100] [--threads 1] [--quick] [--check-seed 1]
+    python bench/bench_skrl.py [--seeds 5] [--updates 100] [--threads 1] [--compile] [--quick] [--check-seed 1]
 """
 from __future__ import annotations
 
@@ -26,6 +26,7 @@ import os
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch loads OpenMP (SPEC §6 timing hygiene)
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -208,6 +209,8 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=512)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--no-stack", action="store_true", help="skip ours with all seeds stacked in one job")
+    ap.add_argument("--compile", action="store_true",
+                    help="ours with ppo.compile=true; the first compile is timed separately and excluded")
     ap.add_argument("--quick", action="store_true", help="2 seeds (timing ratio; returns are indicative only)")
     ap.add_argument("--check-seed", type=int, default=1, help="seed of the teacher-forced update check (-1: skip)")
     args = ap.parse_args()
@@ -226,8 +229,14 @@ def main() -> None:
           f"skrl={skrl.__version__}")
     print(f"ANN {HIDDEN}, {cfg.envs} envs x {cfg.rollouts} rollouts x {cfg.updates} updates, "
           f"{cfg.learning_epochs} epochs, {cfg.mini_batches} minibatch, seeds {seeds[0]}..{seeds[-1]}\n")
+    ours_cfg = dataclasses.replace(cfg, compile=args.compile)
+    if args.compile:
+        t0 = time.perf_counter()
+        run_ours([0], dataclasses.replace(ours_cfg, updates=1))
+        print(f"ours: ppo.compile=true, first compile and 1 update {time.perf_counter() - t0:.1f} s wall "
+              f"(excluded below; later runs reuse the on-disk compile cache)\n")
     runs = {"ours": [], "skrl": []}
-    fns = {"ours": lambda seed: run_ours([seed], cfg), "skrl": lambda seed: run_skrl(seed, cfg)}
+    fns = {"ours": lambda seed: run_ours([seed], ours_cfg), "skrl": lambda seed: run_skrl(seed, cfg)}
     print("| seed | impl | wall s/update | CPU s/update | CPU update | CPU rollout | eval return | load(1m) |")
     print("|---|---|---|---|---|---|---|---|")
     for seed in seeds:
@@ -240,7 +249,7 @@ def main() -> None:
                   f"{r['eval'][0]:.2f} | {os.getloadavg()[0]:.2f} |", flush=True)
     stacked = None
     if not args.no_stack and args.seeds > 1:
-        stacked = run_ours(seeds, cfg)
+        stacked = run_ours(seeds, ours_cfg)
         k, n = args.seeds, stacked["updates"]
         print(f"| {seeds[0]}..{seeds[-1]} | ours, {k} stacked (per seed) | {stacked['total'].wall / n / k:.4f} | "
               f"{stacked['total'].cpu / n / k:.4f} | {stacked['update'].cpu / n / k:.4f} | "
