@@ -12,19 +12,22 @@ class RunningScaler:
     using the unbiased batch variance; ``normalize`` returns
     clip((x - mean) / (sqrt(var) + eps), -clip, clip); ``denormalize`` returns
     sqrt(var) * clip(x, -clip, clip) + mean.
+
+    As in skrl, the statistics are kept in float64 (a count reaching millions
+    would make float32 merges lossy) and applied in the input's dtype.
     """
 
     def __init__(self, members: int, size: int, device, clip: float = 5.0, eps: float = 1e-8):
-        self.mean = torch.zeros(members, size, device=device)
-        self.var = torch.ones(members, size, device=device)
-        self.count = torch.ones(members, 1, device=device)
+        self.mean = torch.zeros(members, size, device=device, dtype=torch.float64)
+        self.var = torch.ones(members, size, device=device, dtype=torch.float64)
+        self.count = torch.ones(members, 1, device=device, dtype=torch.float64)
         self.clip, self.eps = clip, eps
 
     def update(self, x: torch.Tensor) -> None:
         """x: [K, B, D]; every member's statistics absorb its own B samples."""
         n = x.shape[1]
-        b_mean = x.mean(dim=1)
-        b_var = x.var(dim=1)
+        b_mean = x.mean(dim=1).double()
+        b_var = x.var(dim=1).double()
         delta = b_mean - self.mean
         total = self.count + n
         m2 = self.var * self.count + b_var * n + delta * delta * self.count * n / total
@@ -35,12 +38,12 @@ class RunningScaler:
     def normalize(self, x: torch.Tensor) -> torch.Tensor:
         """x: [K, ..., D] -> same shape, scaled with member k's statistics."""
         shape = (x.shape[0],) + (1,) * (x.dim() - 2) + (x.shape[-1],)
-        mean, std = self.mean.view(shape), self.var.sqrt().view(shape)
+        mean, std = self.mean.to(x.dtype).view(shape), self.var.sqrt().to(x.dtype).view(shape)
         return ((x - mean) / (std + self.eps)).clamp(-self.clip, self.clip)
 
     def denormalize(self, x: torch.Tensor) -> torch.Tensor:
         shape = (x.shape[0],) + (1,) * (x.dim() - 2) + (x.shape[-1],)
-        mean, std = self.mean.view(shape), self.var.sqrt().view(shape)
+        mean, std = self.mean.to(x.dtype).view(shape), self.var.sqrt().to(x.dtype).view(shape)
         return std * x.clamp(-self.clip, self.clip) + mean
 
     def state_dict(self) -> dict:
