@@ -155,7 +155,8 @@ def section(b, trials: pd.DataFrame) -> None:
                + ", ".join(f"{n} {s.lower()}" for s, n in counts.items())
                + ". One trial = one job of the ledger (run ids start with `tNNNN.`); its value "
                "is the median evaluation return over the job's seeds; pruning (on the median "
-               "training return over seeds, reported after each PPO update) stops a trial "
+               "training return over seeds, reported by the running job every `search.report_every` PPO "
+               "updates) stops a trial "
                "early. Trials failed because a driver stopped count as `interrupted` and ran "
                "again as new trials.")
         best = best_trials(rows)
@@ -170,7 +171,7 @@ def section(b, trials: pd.DataFrame) -> None:
         figs = [(vis.plot_optimization_history, f"search_{name}_history",
                  "Optimisation history: each complete trial's value and the best so far."),
                 (vis.plot_intermediate_values, f"search_{name}_intermediate",
-                 "Intermediate values: median training return over seeds per PPO update, "
+                 "Intermediate values: median training return over seeds at each reported PPO update, "
                  "the pruner's input (pruned trials stop early).")]
         for plot, fname, caption in figs:
             fig = _figure(plot, study)
