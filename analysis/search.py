@@ -155,10 +155,9 @@ def section(b, trials: pd.DataFrame) -> None:
                + ", ".join(f"{n} {s.lower()}" for s, n in counts.items())
                + ". One trial = one job of the ledger (run ids start with `tNNNN.`); its value "
                "is the median evaluation return over the job's seeds; pruning (on the median "
-               "training return over seeds, reported by the running job every `search.report_every` PPO "
-               "updates) stops a trial "
-               "early. Trials failed because a driver stopped count as `interrupted` and ran "
-               "again as new trials.")
+               "training return over seeds, reported by the running job every "
+               "`search.report_every` PPO updates) stops a trial early. Trials failed because "
+               "a driver stopped count as `interrupted` and ran again as new trials.")
         best = best_trials(rows)
         if best.empty:
             b.para("No trial is complete yet, so there is no best trial or plot.")
