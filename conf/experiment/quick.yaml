@@ -4,7 +4,9 @@
 # (ppo/cartpole.yaml, 100 updates), 2 workers x 1 thread, then the full report.
 # Sized from measured CPU time per 100-update run at 1 thread (2026-12):
 # ANN 6-63 s, SNN 11-115 s; ~385 s per seed for both nets, so ~1150 s of
-# CPU over 2 workers = ~10 min, plus worker start and the report.
+# CPU over 2 workers = ~10 min, plus worker start and the report. One full run
+# here took 48 min, but with the 2 cores shared by other jobs (load average
+# 9-14); all 36 runs ok, SNN medians 464-487, ANN 60-499.
 defaults:
   - override /task: cartpole
 
