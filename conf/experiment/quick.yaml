@@ -6,7 +6,7 @@
 # ANN 6-63 s, SNN 11-115 s; ~385 s per seed for both nets, so ~1150 s of
 # CPU over 2 workers = ~10 min, plus worker start and the report. One full run
 # here took 48 min, but with the 2 cores shared by other jobs (load average
-# 9-14); all 36 runs ok, SNN medians 464-487, ANN 60-499.
+# 9-14); all 36 runs ok, median eval return per cell: SNN 464-487, ANN 16-499.
 defaults:
   - override /task: cartpole
 
