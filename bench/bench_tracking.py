@@ -69,7 +69,9 @@ def time_train(net: str, topology: list[int], k: int, samples: int, device: torc
     batch = torch.randn(FULL.batch_size, samples, device=device)
     perms = torch.arange(FULL.batch_size, device=device).expand(k, -1)
     active = torch.ones(k, dtype=torch.bool, device=device)
-    train_epoch(model, opt, batch[:, :10], perms, FULL, active)  # warm-up: allocator, kernels
+    # Warm-up at full size: the first large allocations of a process page-fault
+    # (glibc mmaps them until its threshold adapts), which measured up to 1.6x.
+    train_epoch(model, opt, batch, perms, FULL, active)
     best = float("inf")
     for _ in range(REPEATS):
         sync(device)
@@ -84,6 +86,7 @@ def time_val(topology: list[int], k: int, samples: int, device: torch.device) ->
     """Seconds of validating one ``eval_batch`` of signals of ``samples`` for K members."""
     model, _ = setup("sg", topology, k, device)
     val = torch.randn(FULL.eval_batch, samples, device=device)
+    validate(model, val, FULL)  # warm-up, as in time_train
     best = float("inf")
     for _ in range(REPEATS):
         sync(device)
