@@ -202,6 +202,8 @@ class PPO:
                              f"{n_samples} sequences per rollout")
         bs = n_samples // cfg.mini_batches
         k = self.model.members
+        budget = cfg.chunk_samples or (8192 if torch.device(self.device).type == "cpu" else 0)
+        chunk = max(1, budget // (k * cfg.bptt)) if budget > 0 else bs
         sums = {key: torch.zeros(k, device=self.device) for key in ("policy_loss", "value_loss", "kl")}
         n_steps = 0
         for epoch in range(cfg.learning_epochs):
@@ -211,20 +213,26 @@ class PPO:
                 if epoch == 0:
                     # skrl updates the observation scaler on each minibatch of the first epoch.
                     self.obs_scaler.update(obs[:, :, sl].transpose(0, 1).reshape(k, -1, obs.shape[-1]))
-                losses = self.loss(obs[:, :, sl], state0[:, sl], dones[:, :, sl], acts[:, :, sl],
-                                    old_logp[:, :, sl], values_n[:, :, sl], returns_n[:, :, sl], adv[:, :, sl])
-                total = losses["policy_loss"] + cfg.value_loss_scale * losses["value_loss"] \
-                    - cfg.entropy_scale * losses["entropy"]
-                finite = torch.isfinite(total.detach())
-                self._diverge(~finite & self.active, "non-finite loss")
                 self.opt.zero_grad()
-                torch.where(finite, total, torch.zeros_like(total)).sum().backward()
+                # Gradient accumulation over chunks of the minibatch: the same
+                # gradient (chunk means weighted by their share), a working set
+                # that stays in cache when many members are stacked on a CPU.
+                for c0 in range(0, bs, chunk):
+                    cs = slice(b * bs + c0, b * bs + min(c0 + chunk, bs))
+                    share = (cs.stop - cs.start) / bs
+                    losses = self.loss(obs[:, :, cs], state0[:, cs], dones[:, :, cs], acts[:, :, cs],
+                                       old_logp[:, :, cs], values_n[:, :, cs], returns_n[:, :, cs], adv[:, :, cs])
+                    total = share * (losses["policy_loss"] + cfg.value_loss_scale * losses["value_loss"]
+                                     - cfg.entropy_scale * losses["entropy"])
+                    finite = torch.isfinite(total.detach())
+                    self._diverge(~finite & self.active, "non-finite loss")
+                    torch.where(finite, total, torch.zeros_like(total)).sum().backward()
+                    epoch_kl += share * losses["kl"].detach()
+                    for key in sums:
+                        sums[key] += share * losses[key].detach()
                 if cfg.grad_norm_clip > 0:
                     self.opt.clip_grad_norm(cfg.grad_norm_clip)
                 self.opt.step(self.active)
-                epoch_kl += losses["kl"].detach()
-                for key in sums:
-                    sums[key] += losses[key].detach()
                 n_steps += 1
             self.opt.lr = kl_adaptive(self.opt.lr, epoch_kl / cfg.mini_batches, cfg.kl_target,
                                       cfg.lr_min, cfg.lr_max)

@@ -64,6 +64,11 @@ class PPOConfig:
     """Evaluation environments per member; 0 means the same as ``envs``."""
     eval: bool = True
     """Run the deterministic evaluation phase after training."""
+    chunk_samples: int = 0
+    """Most samples (over all members) in one forward/backward; larger
+    minibatches accumulate gradients over chunks (the same gradient, a
+    cache-sized working set for stacked members on a CPU). 0 = auto: 8192 on
+    CPU, no chunking on GPU; -1 = never chunk."""
     compile: bool = False
     """Compile the PPO loss with ``torch.compile`` (same arithmetic, fused
     kernels: ~1.3-1.9x per update on CPU after a first compile of 10-20 s)."""

@@ -158,3 +158,17 @@ def test_compiled_loss_trains_like_eager():
                              ppo=PPOConfig(**TINY, compile=True)))[0]
     assert comp["curve"]["policy_loss"] == pytest.approx(eager["curve"]["policy_loss"], rel=1e-3, abs=1e-5)
     assert comp["eval_return"] == pytest.approx(eager["eval_return"], rel=1e-3)
+
+
+@pytest.mark.parametrize("net", ["ann", "snn"])
+def test_chunked_minibatches_give_the_same_training(net):
+    """Gradient accumulation over chunks (ppo.chunk_samples) changes only the
+    summation order: the same curves as one forward over the whole minibatch."""
+    curves = []
+    for chunk_samples in (-1, 3 * 20):   # 20 samples per member per chunk, last chunk short
+        recs = run_group(RunSpec(task="cartpole", net=net, topology=[16], seeds=[0, 1, 2],
+                                 ppo=PPOConfig(**TINY, chunk_samples=chunk_samples)))
+        curves.append([r["curve"] for r in recs])
+    for whole, chunked in zip(*curves):
+        for key in ("policy_loss", "value_loss", "kl", "lr", "episode_return"):
+            assert chunked[key] == pytest.approx(whole[key], rel=1e-4, abs=1e-5, nan_ok=True), key
