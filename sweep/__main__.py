@@ -27,7 +27,12 @@ runs have results, 1 some failed, 2 bad config or sweep folder in use,
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
+
+# Workers inherit this: OpenMP threads that spin-wait on shared cores slow
+# torch and MuJoCo's batch threads by ~30% and swing timings (SPEC §6).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
 def main(argv: list[str] | None = None) -> int:
