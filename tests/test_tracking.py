@@ -213,7 +213,7 @@ def test_tracking_grid_job_runs_end_to_end():
     from sweep.expand import expand
 
     cfg = load(["+experiment=tracking_grid", "seeds=2", "seeds_per_job=2", "task.options.train_signals=16",
-                "task.options.val_signals=8", "task.options.samples=30", "+task.options.epochs=1"])
+                "task.options.val_signals=8", "task.options.samples=30", "task.options.epochs=1"])
     TrackingOptions.from_dict(load(["+experiment=tracking_grid"]).task.options)  # the full-size options parse
     job = next(j for j in expand(cfg) if j.net == "lsg" and j.topology == (2, 2))
     recs = run_group(job.spec)
