@@ -116,13 +116,21 @@ def _run_locked(cfg: SweepConfig, argv: list[str], sweep_dir: Path, runs) -> int
                f"ledger {sweep_dir / FILENAME}")
     log.info(summary)
     print(summary, file=sys.stderr)
+    return finish(cfg, sweep_dir, stopped, complete=done == len(runs), reportable=done > 0, what="sweep")
+
+
+def finish(cfg: SweepConfig, sweep_dir: Path, stopped: str | None, complete: bool, reportable: bool,
+           what: str) -> int:
+    """Exit code of a sweep or a search, writing the report when there is
+    something to report: 130 interrupted (no report), 1 stopped early or not
+    complete, else 0; a failed report makes it non-zero too."""
     if stopped == "interrupted":
         return 130
-    code = 0 if done == len(runs) else 1
+    code = 0 if complete else 1
     if stopped:
-        print(f"sweep stopped early: {stopped}", file=sys.stderr)
+        print(f"{what} stopped early: {stopped}", file=sys.stderr)
         code = 1
-    if cfg.report and done > 0:
+    if cfg.report and reportable:
         code = max(code, _report(sweep_dir))
     return code
 

@@ -387,15 +387,8 @@ def _run_locked(cfg: SweepConfig, argv: list[str], sweep_dir: Path, study_name: 
                f"{driver._duration(time.time() - t0)}{best}; study {sweep_dir / JOURNAL}")
     log.info(summary)
     print(summary, file=sys.stderr)
-    if stopped == "interrupted":
-        return 130
-    code = 0 if complete and counted(study) >= cfg.search.n_trials else 1
-    if stopped:
-        print(f"search stopped early: {stopped}", file=sys.stderr)
-        code = 1
-    if cfg.report and complete:
-        code = max(code, driver._report(sweep_dir))
-    return code
+    return driver.finish(cfg, sweep_dir, stopped, complete=bool(complete) and counted(study) >= cfg.search.n_trials,
+                         reportable=bool(complete), what="search")
 
 
 def _print_plan(cfg: SweepConfig, sweep_dir: Path, study_name: str) -> None:

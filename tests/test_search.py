@@ -15,6 +15,7 @@ import pytest
 from sweep.__main__ import main
 from sweep.config import load
 from sweep.search import JOURNAL, storage, suggest
+from tests.test_sweep_driver import query
 
 TINY = ["+experiment=cartpole_search", "seeds=2", "ppo.envs=16", "ppo.rollouts=8", "ppo.updates=3",
         "ppo.learning_epochs=2", "ppo.eval_envs=4", "search.widths=[2,16]", "executor.workers=2",
@@ -24,14 +25,6 @@ TINY = ["+experiment=cartpole_search", "seeds=2", "ppo.envs=16", "ppo.rollouts=8
 def search(tmp_path, *overrides, runner=None) -> int:
     extra = [f"runner=tests.sweep_runners:{runner}"] if runner else []
     return main([*TINY, f"results_dir={tmp_path / 'sweep'}", "report=false", *extra, *overrides])
-
-
-def query(tmp_path, sql, *args):
-    con = sqlite3.connect(tmp_path / "sweep" / "ledger.sqlite")
-    try:
-        return con.execute(sql, args).fetchall()
-    finally:
-        con.close()
 
 
 def study(tmp_path, name="cartpole_search") -> optuna.Study:
