@@ -81,11 +81,12 @@ class Cartpole:
         self.steps.zero_()
         return self.observe()
 
-    def accelerations(self, state: torch.Tensor, force: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(x'', th'') for state [..., 4] and force [...] from the 2x2 system."""
+    def accelerations(self, th: torch.Tensor, th_dot: torch.Tensor,
+                      force: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(x'', th'') from the 2x2 system; every argument [...] (the cart's
+        position and velocity do not enter)."""
         p = self.p
         m, l, big_m = p.pole_mass, p.pole_com, p.cart_mass
-        th, th_dot = state[..., 2], state[..., 3]
         sin, cos = torch.sin(th), torch.cos(th)
         a11, a12 = big_m + m, m * l * cos
         a22 = p.pole_inertia + m * l * l
@@ -101,7 +102,7 @@ class Cartpole:
         h = self.p.dt / self.p.substeps
         x, x_dot, th, th_dot = state.unbind(-1)
         for _ in range(self.p.substeps):
-            x_acc, th_acc = self.accelerations(torch.stack([x, x_dot, th, th_dot], -1), force)
+            x_acc, th_acc = self.accelerations(th, th_dot, force)
             x_dot = x_dot + h * x_acc
             th_dot = th_dot + h * th_acc
             x = x + h * x_dot
