@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 import torch
@@ -81,32 +81,30 @@ class Rollout:
 
 @dataclass
 class EpisodeTracker:
-    """Raw (unscaled) return and length of the episodes running in each env."""
+    """Raw (unscaled) return and length of the episodes running in each env
+    (ret, length: [K, N]), and per-member sums over the episodes finished
+    since the last flush."""
 
     ret: torch.Tensor
     length: torch.Tensor
-    done_return: list = field(default_factory=list)
-    done_length: list = field(default_factory=list)
-    done_mask: list = field(default_factory=list)
+    sums: torch.Tensor | None = None
+    """[3, K]: finished episodes' total return, total length and count."""
 
     def add(self, reward: torch.Tensor, done: torch.Tensor) -> None:
         self.ret += reward
         self.length += 1
-        self.done_return.append(self.ret.clone())
-        self.done_length.append(self.length.clone())
-        self.done_mask.append(done.clone())
+        d = done.to(self.ret.dtype)
+        step = torch.stack([(self.ret * d).sum(1), (self.length * d).sum(1), d.sum(1)])
+        self.sums = step if self.sums is None else self.sums + step
         self.ret = torch.where(done, torch.zeros_like(self.ret), self.ret)
         self.length = torch.where(done, torch.zeros_like(self.length), self.length)
 
     def flush(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Per-member mean return and length of the episodes finished since the
         last flush: ([K], [K]), NaN for a member with none."""
-        mask = torch.stack(self.done_mask).float()            # [T, K, N]
-        n = mask.sum((0, 2))
-        ret = (torch.stack(self.done_return) * mask).sum((0, 2)) / n
-        length = (torch.stack(self.done_length) * mask).sum((0, 2)) / n
-        self.done_return, self.done_length, self.done_mask = [], [], []
-        return ret, length
+        total_return, total_length, n = self.sums
+        self.sums = None
+        return total_return / n, total_length / n
 
 
 class PPO:
