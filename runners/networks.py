@@ -107,6 +107,17 @@ class ActorCritic(nn.Module):
         """Weights and biases of trunk and heads plus the log-std, per member (SPEC §1)."""
         return sum(p[0].numel() for p in self.parameters())
 
+    def heads(self, x: torch.Tensor) -> torch.Tensor:
+        """Actor mean and critic value of the last hidden layer in one matmul.
+
+        x: [K, B, H] -> [K, B, A + 1]: columns :A the actor head, column A the
+        critic head (the two weights side by side; one product and one
+        input-gradient product instead of two each).
+        """
+        weight = torch.cat([self.actor.weight, self.critic.weight], dim=-1)
+        bias = torch.cat([self.actor.bias, self.critic.bias], dim=-1)
+        return torch.baddbmm(bias, x, weight)
+
     def initial_state(self, batch: int, device) -> torch.Tensor:
         """[K, batch, state_size] zeros: the state at the start of an episode."""
         return torch.zeros(self.members, batch, self.state_size, device=device)
@@ -118,8 +129,11 @@ class ANN(ActorCritic):
     def forward(self, obs: torch.Tensor, state: torch.Tensor):
         x = obs
         for layer in self.trunk:
-            x = torch.nn.functional.elu(layer(x))
-        return self.actor(x), self.critic(x).squeeze(-1), state
+            # In place on the fresh affine output: no second [K, B, H] buffer,
+            # and autograd takes the ELU gradient from its output.
+            x = torch.nn.functional.elu(layer(x), inplace=True)
+        out = self.heads(x)
+        return out[..., :self.act_dim], out[..., self.act_dim], state
 
 
 class SNN(ActorCritic):
@@ -127,7 +141,8 @@ class SNN(ActorCritic):
 
     The (scaled) observation enters as the input current of the first layer.
     State: the membranes of every layer, concatenated in the order
-    trunk..., actor head, critic head: state_size = sum(topology) + act_dim + 1.
+    trunk..., actor head, critic head: state_size = sum(topology) + act_dim + 1
+    (the two heads' membranes adjacent, so they integrate as one readout).
     With ``ticks`` > 1 the same observation is presented for that many ticks
     and the heads' membranes after the last tick are the outputs.
     """
@@ -137,7 +152,7 @@ class SNN(ActorCritic):
         self.cfg = cfg
         self.lif = LIF(cfg, spiking=True)
         self.readout = LIF(cfg, spiking=False)
-        self.splits = [*self.topology, act_dim, 1]
+        self.splits = [*self.topology, act_dim + 1]
         self.state_size = sum(self.splits)
 
     def forward(self, obs: torch.Tensor, state: torch.Tensor):
@@ -147,9 +162,8 @@ class SNN(ActorCritic):
             x = obs
             for i, layer in enumerate(self.trunk):
                 x, vs[i] = self.lif(layer(x), vs[i])
-            mean, vs[n] = self.readout(self.actor(x), vs[n])
-            value, vs[n + 1] = self.readout(self.critic(x), vs[n + 1])
-        return mean, value.squeeze(-1), torch.cat(vs, dim=-1)
+            out, vs[n] = self.readout(self.heads(x), vs[n])
+        return out[..., :self.act_dim], out[..., self.act_dim], torch.cat(vs, dim=-1)
 
 
 def build_model(net: str, members: int, obs_dim: int, act_dim: int, topology: list[int],

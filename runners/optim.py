@@ -30,34 +30,47 @@ class MemberAdam:
     def clip_grad_norm(self, max_norm: float) -> torch.Tensor:
         """Scale member k's gradients so their global L2 norm is <= max_norm
         (torch.nn.utils.clip_grad_norm_ per member). Returns the norms [K]."""
-        sq = sum(p.grad.flatten(1).pow(2).sum(1) for p in self.params if p.grad is not None)
-        norm = sq.sqrt()
+        grads = [p.grad for p in self.params if p.grad is not None]
+        norm = torch.cat([g.flatten(1) for g in grads], dim=1).norm(dim=1)
         coef = (max_norm / (norm + 1e-6)).clamp(max=1.0)
-        for p in self.params:
-            if p.grad is not None:
-                p.grad.mul_(coef.view(-1, *([1] * (p.dim() - 1))))
+        torch._foreach_mul_(grads, [coef.view(self._member_view(g)) for g in grads])
         return norm
+
+    @staticmethod
+    def _member_view(p: torch.Tensor) -> tuple[int, ...]:
+        """The shape that broadcasts a [K] vector over p [K, ...]."""
+        return (-1, *([1] * (p.dim() - 1)))
 
     @torch.no_grad()
     def step(self, active: torch.Tensor | None = None) -> None:
-        """One Adam step; members where ``active`` [K] is False are left untouched."""
+        """One Adam step; members where ``active`` [K] is False are left untouched.
+
+        The arithmetic is done with multi-tensor (``torch._foreach_*``) ops, a
+        handful of calls for all parameters instead of a handful per parameter.
+        """
         self.t += 1
         bc1 = 1 - self.b1 ** self.t
         bc2_sqrt = (1 - self.b2 ** self.t) ** 0.5
-        for p, m, v in zip(self.params, self.m, self.v):
-            if p.grad is None:
-                continue
-            g = p.grad
-            view = (-1, *([1] * (p.dim() - 1)))
-            if active is not None:
-                g = torch.where(active.view(view), g, torch.zeros_like(g))
-            m.lerp_(g, 1 - self.b1)
-            v.mul_(self.b2).addcmul_(g, g, value=1 - self.b2)
-            denom = (v.sqrt() / bc2_sqrt).add_(self.eps)
-            upd = m / denom * (self.lr / bc1).view(view)
-            if active is not None:
-                upd = torch.where(active.view(view), upd, torch.zeros_like(upd))
-            p.sub_(upd)
+        live = [i for i, p in enumerate(self.params) if p.grad is not None]
+        params = [self.params[i] for i in live]
+        m, v = [self.m[i] for i in live], [self.v[i] for i in live]
+        views = [self._member_view(p) for p in params]
+        masked = active is not None and not bool(active.all())
+        grads = [p.grad for p in params]
+        if masked:
+            grads = [torch.where(active.view(s), g, torch.zeros_like(g)) for g, s in zip(grads, views)]
+        torch._foreach_lerp_(m, grads, 1 - self.b1)
+        torch._foreach_mul_(v, self.b2)
+        torch._foreach_addcmul_(v, grads, grads, value=1 - self.b2)
+        denom = torch._foreach_sqrt(v)
+        torch._foreach_div_(denom, bc2_sqrt)
+        torch._foreach_add_(denom, self.eps)
+        upd = torch._foreach_div(m, denom)
+        step = self.lr / bc1
+        torch._foreach_mul_(upd, [step.view(s) for s in views])
+        if masked:
+            upd = [torch.where(active.view(s), u, torch.zeros_like(u)) for u, s in zip(upd, views)]
+        torch._foreach_sub_(params, upd)
 
 
 def kl_adaptive(lr: torch.Tensor, kl: torch.Tensor, target: float, lr_min: float, lr_max: float) -> torch.Tensor:

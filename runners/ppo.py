@@ -206,11 +206,17 @@ class PPO:
         n_steps = 0
         for epoch in range(cfg.learning_epochs):
             epoch_kl = torch.zeros(k, device=self.device)
+            if epoch == 1:
+                # The scaler is fixed from here on: normalise the whole rollout once.
+                obs_n = self._normalize_obs(obs)
             for b in range(cfg.mini_batches):
                 sl = slice(b * bs, (b + 1) * bs)
                 if epoch == 0:
                     # skrl updates the observation scaler on each minibatch of the first epoch.
                     self.obs_scaler.update(obs[:, :, sl].transpose(0, 1).reshape(k, -1, obs.shape[-1]))
+                    mb_obs = self._normalize_obs(obs[:, :, sl])
+                else:
+                    mb_obs = obs_n[:, :, sl]
                 self.opt.zero_grad()
                 # Gradient accumulation over chunks of the minibatch: the same
                 # gradient (chunk means weighted by their share), a working set
@@ -218,7 +224,7 @@ class PPO:
                 for c0 in range(0, bs, chunk):
                     cs = slice(b * bs + c0, b * bs + min(c0 + chunk, bs))
                     share = (cs.stop - cs.start) / bs
-                    losses = self.loss(obs[:, :, cs], state0[:, cs], dones[:, :, cs], acts[:, :, cs],
+                    losses = self.loss(mb_obs[:, :, c0:c0 + chunk], state0[:, cs], dones[:, :, cs], acts[:, :, cs],
                                        old_logp[:, :, cs], values_n[:, :, cs], returns_n[:, :, cs], adv[:, :, cs])
                     total = share * (losses["policy_loss"] + cfg.value_loss_scale * losses["value_loss"]
                                      - cfg.entropy_scale * losses["entropy"])
@@ -239,6 +245,10 @@ class PPO:
         out["lr"] = self.opt.lr.clone()
         return out
 
+    def _normalize_obs(self, obs: torch.Tensor) -> torch.Tensor:
+        """[L, K, B, obs_dim] raw -> scaled with the current statistics."""
+        return self.obs_scaler.normalize(obs.transpose(0, 1)).transpose(0, 1)
+
     def _scale_values(self, v: torch.Tensor) -> torch.Tensor:
         """[T, K, N] denormalised -> normalised, after the scaler absorbs them."""
         per_member = v.permute(1, 0, 2).reshape(v.shape[1], -1, 1)   # [K, T*N, 1]
@@ -246,15 +256,19 @@ class PPO:
         return self.value_scaler.normalize(v.permute(1, 0, 2).unsqueeze(-1)).squeeze(-1).permute(1, 0, 2)
 
     def _loss(self, obs, state, dones, acts, old_logp, values_n, returns_n, adv) -> dict[str, torch.Tensor]:
-        """Losses per member [K] over a minibatch of sequences [L, K, b, ...]."""
+        """Losses per member [K] over a minibatch of sequences [L, K, b, ...];
+        obs already scaled."""
         cfg = self.cfg
         means, preds = [], []
         for step in range(obs.shape[0]):
-            mean, value, state = self.model(self.obs_scaler.normalize(obs[step]), state)
-            state = state * (~dones[step]).unsqueeze(-1).to(state.dtype)
+            mean, value, state = self.model(obs[step], state)
+            if step + 1 < obs.shape[0]:
+                state = state * (~dones[step]).unsqueeze(-1).to(state.dtype)
             means.append(mean)
             preds.append(value)
-        mean, pred = torch.stack(means), torch.stack(preds)         # [L, K, b, A], [L, K, b]
+        # [L, K, b, A], [L, K, b]; bptt = 1 needs no copy
+        mean, pred = ((means[0][None], preds[0][None]) if len(means) == 1
+                      else (torch.stack(means), torch.stack(preds)))
         ls = self.log_std()
         logp = gaussian_log_prob(acts.transpose(0, 1), mean.transpose(0, 1), ls).transpose(0, 1)
         log_ratio = logp - old_logp

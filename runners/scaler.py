@@ -14,7 +14,9 @@ class RunningScaler:
     sqrt(var) * clip(x, -clip, clip) + mean.
 
     As in skrl, the statistics are kept in float64 (a count reaching millions
-    would make float32 merges lossy) and applied in the input's dtype.
+    would make float32 merges lossy) and applied in the input's dtype; the
+    converted (mean, std) pair is cached until the next ``update``, so acting
+    does not convert them again at every step.
     """
 
     def __init__(self, members: int, size: int, device, clip: float = 5.0, eps: float = 1e-8):
@@ -22,6 +24,7 @@ class RunningScaler:
         self.var = torch.ones(members, size, device=device, dtype=torch.float64)
         self.count = torch.ones(members, 1, device=device, dtype=torch.float64)
         self.clip, self.eps = clip, eps
+        self._applied: dict[torch.dtype, tuple[torch.Tensor, torch.Tensor]] = {}
 
     def update(self, x: torch.Tensor) -> None:
         """x: [K, B, D]; every member's statistics absorb its own B samples."""
@@ -34,16 +37,23 @@ class RunningScaler:
         self.mean = self.mean + delta * n / total
         self.var = m2 / total
         self.count = total
+        self._applied.clear()
+
+    def _stats(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(mean, std) in x's dtype, shaped to broadcast over x [K, ..., D]."""
+        if x.dtype not in self._applied:
+            self._applied[x.dtype] = (self.mean.to(x.dtype), self.var.sqrt().to(x.dtype))
+        shape = (x.shape[0],) + (1,) * (x.dim() - 2) + (x.shape[-1],)
+        mean, std = self._applied[x.dtype]
+        return mean.view(shape), std.view(shape)
 
     def normalize(self, x: torch.Tensor) -> torch.Tensor:
         """x: [K, ..., D] -> same shape, scaled with member k's statistics."""
-        shape = (x.shape[0],) + (1,) * (x.dim() - 2) + (x.shape[-1],)
-        mean, std = self.mean.to(x.dtype).view(shape), self.var.sqrt().to(x.dtype).view(shape)
+        mean, std = self._stats(x)
         return ((x - mean) / (std + self.eps)).clamp(-self.clip, self.clip)
 
     def denormalize(self, x: torch.Tensor) -> torch.Tensor:
-        shape = (x.shape[0],) + (1,) * (x.dim() - 2) + (x.shape[-1],)
-        mean, std = self.mean.to(x.dtype).view(shape), self.var.sqrt().to(x.dtype).view(shape)
+        mean, std = self._stats(x)
         return std * x.clamp(-self.clip, self.clip) + mean
 
     def state_dict(self) -> dict:

@@ -184,23 +184,40 @@ def test_kl_adaptive_schedule():
 
 
 def test_member_adam_matches_torch_adam_and_clips_per_member():
+    """Two members, two parameters of different rank (a weight and a log-std):
+    each member is its own torch Adam with its own global-norm clip."""
     torch.manual_seed(0)
-    p0 = torch.randn(2, 3, 4)
-    ours = p0.clone().requires_grad_(True)
-    refs = [p0[k].clone().requires_grad_(True) for k in range(2)]
-    opt = MemberAdam([ours], torch.tensor([1e-2, 3e-3]))
-    ref_opts = [torch.optim.Adam([refs[0]], lr=1e-2), torch.optim.Adam([refs[1]], lr=3e-3)]
+    p0, q0 = torch.randn(2, 3, 4), torch.randn(2, 2)
+    ours = [p0.clone().requires_grad_(True), q0.clone().requires_grad_(True)]
+    refs = [[p0[k].clone().requires_grad_(True), q0[k].clone().requires_grad_(True)] for k in range(2)]
+    opt = MemberAdam(ours, torch.tensor([1e-2, 3e-3]))
+    ref_opts = [torch.optim.Adam(refs[0], lr=1e-2), torch.optim.Adam(refs[1], lr=3e-3)]
+    scale = torch.tensor([10.0, 0.1])
     for _ in range(5):
-        g = torch.randn(2, 3, 4) * torch.tensor([10.0, 0.1]).view(2, 1, 1)
-        ours.grad = g.clone()
-        opt.clip_grad_norm(1.0)
+        gp, gq = torch.randn(2, 3, 4) * scale.view(2, 1, 1), torch.randn(2, 2) * scale.view(2, 1)
+        ours[0].grad, ours[1].grad = gp.clone(), gq.clone()
+        norms = opt.clip_grad_norm(1.0)
         opt.step()
         for k in range(2):
-            refs[k].grad = g[k].clone()
-            torch.nn.utils.clip_grad_norm_([refs[k]], 1.0)
+            refs[k][0].grad, refs[k][1].grad = gp[k].clone(), gq[k].clone()
+            ref_norm = torch.nn.utils.clip_grad_norm_(refs[k], 1.0)
+            torch.testing.assert_close(norms[k], ref_norm)
             ref_opts[k].step()
     for k in range(2):
-        torch.testing.assert_close(ours[k].detach(), refs[k].detach(), rtol=1e-5, atol=1e-6)
+        for i in range(2):
+            torch.testing.assert_close(ours[i][k].detach(), refs[k][i].detach(), rtol=1e-5, atol=1e-6)
+
+
+def test_member_adam_leaves_inactive_members_untouched_even_with_nan_gradients():
+    p = torch.randn(3, 4, requires_grad=True)
+    before = p.detach().clone()
+    opt = MemberAdam([p], torch.full((3,), 1e-2))
+    g = torch.randn(3, 4)
+    g[1] = float("nan")
+    p.grad = g
+    opt.step(torch.tensor([True, False, True]))
+    assert torch.equal(p[1].detach(), before[1])
+    assert torch.isfinite(p.detach()).all() and not torch.equal(p[0].detach(), before[0])
 
 
 def test_gaussian_log_prob_matches_torch_distributions():
