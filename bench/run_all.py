@@ -21,10 +21,8 @@ from __future__ import annotations
 
 import argparse
 import ast
-import importlib.metadata
 import json
 import os
-import platform
 import re
 import signal
 import subprocess
@@ -35,6 +33,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = ROOT / "bench"
 sys.path.insert(0, str(ROOT))
+
+from sweep import provenance  # noqa: E402
 
 # Reduced options per script for --quick: each keeps its peer comparison and
 # finishes in minutes on 2 shared cores. Scripts not listed run with defaults.
@@ -51,7 +51,7 @@ QUICK: dict[str, list[str]] = {
 ORDER = list(QUICK)  # scripts run in this order, then any others by name
 TIMEOUT_QUICK, TIMEOUT_FULL = 900, 6 * 3600
 RAW = ROOT / "results" / "benchmarks" / "run_all.json"
-PACKAGES = ("torch", "numpy", "gymnasium", "mujoco", "skrl", "snntorch", "hydra-core")
+PACKAGES = ("torch", "numpy", "gymnasium", "mujoco", "mujoco-warp", "skrl", "snntorch", "hydra-core", "optuna")
 
 
 def scripts(only: list[str]) -> list[Path]:
@@ -72,24 +72,13 @@ def title(path: Path) -> str:
 
 
 def versions() -> str:
-    out = [f"python {platform.python_version()}"]
-    for name in PACKAGES:
-        try:
-            out.append(f"{name} {importlib.metadata.version(name)}")
-        except importlib.metadata.PackageNotFoundError:
-            out.append(f"{name} (not installed)")
-    return ", ".join(out)
+    """The versions line of the report: python and the installed packages that matter here."""
+    return ", ".join(f"{name} {v}" for name, v in provenance.versions(PACKAGES).items())
 
 
 def commit() -> str:
-    try:
-        sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                             text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
-                               capture_output=True, text=True).stdout.strip()
-        return sha + (" (with uncommitted changes)" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+    sha, dirty = provenance.commit()
+    return "unknown" if sha is None else sha[:7] + (" (with uncommitted changes)" if dirty else "")
 
 
 def run(path: Path, args: list[str], timeout: float) -> dict:

@@ -27,6 +27,8 @@ from .spec import PPOConfig
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+COMPILED_SHAPES = 1024
+"""With ppo.compile: how many loss graphs (distinct shapes) one process keeps compiled."""
 
 
 def gaussian_log_prob(actions: torch.Tensor, mean: torch.Tensor, log_std: torch.Tensor) -> torch.Tensor:
@@ -118,8 +120,15 @@ class PPO:
         self.opt = MemberAdam(list(model.parameters()), torch.full((k,), cfg.learning_rate, device=device))
         self.active = torch.ones(k, dtype=torch.bool, device=device)
         self.reasons: list[str | None] = [None] * k
-        # Fixed minibatch shapes: one compiled graph per run (cached on disk across runs).
-        self.loss = torch.compile(self._loss, dynamic=False) if cfg.compile else self._loss
+        self.loss = self._loss
+        if cfg.compile:
+            # One graph per shape (topology, members, chunk), cached on disk across
+            # processes. A sweep worker meets many shapes in one process: past
+            # dynamo's default of 8 per function it would silently run eager.
+            dynamo = torch._dynamo.config
+            dynamo.recompile_limit = max(dynamo.recompile_limit, COMPILED_SHAPES)
+            dynamo.accumulated_recompile_limit = max(dynamo.accumulated_recompile_limit, COMPILED_SHAPES)
+            self.loss = torch.compile(self._loss, dynamic=False)
 
     # -- acting -----------------------------------------------------------
     def policy(self, obs: torch.Tensor, state: torch.Tensor):

@@ -18,14 +18,12 @@ import os
 import platform
 import signal
 import socket
-import subprocess
 import sys
 import time
 from collections import deque
-from importlib import metadata
 from pathlib import Path
 
-from sweep import executors
+from sweep import executors, provenance
 from sweep.config import ConfigError, SweepConfig, cores
 from sweep.expand import Job, expand, grid_runs, seeds_per_job, settings, settings_diff
 from sweep.ledger import FILENAME, Ledger, check_results, last_line
@@ -35,8 +33,6 @@ from sweep.worker import Attempt
 log = logging.getLogger("sweep")
 
 LOG_FILE = "sweep.log"
-PACKAGES = ("torch", "numpy", "mujoco", "gymnasium", "hydra-core", "omegaconf", "optuna",
-            "pandas", "matplotlib", "scipy", "tqdm", "submitit", "ray", "sweep")
 
 
 class Interrupted(Exception):
@@ -278,13 +274,14 @@ def _report(sweep_dir: Path) -> int:
 # ---------------------------------------------------------------- provenance
 
 def _write_meta(ledger: Ledger, cfg: SweepConfig, argv: list[str], now: float) -> None:
+    sha, dirty = provenance.commit()
     values = {
         "name": cfg.name,
         "config": dataclasses.asdict(cfg),
         "command": [sys.executable, "-m", "sweep", *argv],
-        "git_commit": _git("rev-parse", "HEAD"),
-        "git_dirty": bool(_git("status", "--porcelain", "--untracked-files=no")),
-        "versions": _versions(),
+        "git_commit": sha,
+        "git_dirty": dirty,
+        "versions": provenance.versions(),
         "machine": {"hostname": socket.gethostname(), "platform": platform.platform(),
                     "cpu_count": cores(), "python": platform.python_version()},
         "device": _device(cfg.device),
@@ -295,25 +292,6 @@ def _write_meta(ledger: Ledger, cfg: SweepConfig, argv: list[str], now: float) -
     if ledger.meta("created_at") is None:
         values["created_at"] = now
     ledger.set_meta(values)
-
-
-def _git(*args: str) -> str | None:
-    try:
-        out = subprocess.run(["git", *args], cwd=executors.REPO_ROOT, capture_output=True,
-                             text=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired):
-        return None
-    return out.stdout.strip() if out.returncode == 0 else None
-
-
-def _versions() -> dict[str, str]:
-    out = {"python": platform.python_version()}
-    for name in PACKAGES:
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            pass
-    return out
 
 
 def _device(device: str) -> str:

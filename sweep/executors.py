@@ -20,11 +20,11 @@ from pathlib import Path
 from typing import Any
 
 from sweep.config import SweepConfig, cores
+from sweep.provenance import REPO_ROOT
 from sweep.worker import Attempt, execute_captured, serve
 
 log = logging.getLogger("sweep")
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 @dataclass

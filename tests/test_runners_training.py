@@ -160,6 +160,20 @@ def test_compiled_loss_trains_like_eager():
     assert comp["eval_return"] == pytest.approx(eager["eval_return"], rel=1e-3)
 
 
+@pytest.mark.slow
+def test_compiled_loss_stays_compiled_across_many_shapes_in_one_process():
+    """A sweep worker runs many topologies in one process; each gets its own
+    graph instead of dynamo falling back to eager after its default 8."""
+    from torch._dynamo.utils import counters
+
+    graphs = [counters["stats"]["unique_graphs"]]
+    for width in range(1, 11):   # 10 topologies, more than dynamo's default limit of 8
+        run_group(RunSpec(task="cartpole", net="ann", topology=[width], seeds=[0],
+                          ppo=PPOConfig(**dict(TINY, updates=1), compile=True)))
+        graphs.append(counters["stats"]["unique_graphs"])
+    assert all(b > a for a, b in zip(graphs, graphs[1:])), graphs   # every topology compiled
+
+
 @pytest.mark.parametrize("net", ["ann", "snn"])
 def test_chunked_minibatches_give_the_same_training(net):
     """Gradient accumulation over chunks (ppo.chunk_samples) changes only the
