@@ -14,10 +14,12 @@ thread, so CPU time is the work itself; on shared cores wall time also holds
 what other processes took), split into the PPO update and the rollout; ours
 with all seeds stacked in one job (per seed); the evaluation returns; the
 ratios; and a teacher-forced check (:func:`check_same_update`) that both
-libraries compute the same update from the same state and rollout.
+libraries compute the same update from the same state and rollout. With
+``--compile`` the same seeds also run ours with ``ppo.compile=true`` (the loss
+through torch.compile), a third implementation in the same interleaved runs.
 Target: ours >= 1.5x faster per update at an equal return (within 5%).
 
-    python bench/bench_skrl.py [--seeds 5] [--updates 100] [--threads 1] [--compile] [--quick] [--check-seed 1]
+    python bench/bench_skrl.py [--seeds 16] [--updates 100] [--threads 1] [--compile] [--quick] [--check-seed 1]
 """
 from __future__ import annotations
 
@@ -27,8 +29,10 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch loads OpenMP
 
 import argparse  # noqa: E402
 import dataclasses  # noqa: E402
+import getpass  # noqa: E402
 import statistics  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 import warnings  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -204,13 +208,15 @@ def check_same_update(seed: int, cfg: PPOConfig) -> tuple[float, int]:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--seeds", type=int, default=16,
+                    help="seeds per implementation (about 1 in 4 fails with either library: returns need many)")
     ap.add_argument("--updates", type=int, default=100)
     ap.add_argument("--envs", type=int, default=512)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--no-stack", action="store_true", help="skip ours with all seeds stacked in one job")
     ap.add_argument("--compile", action="store_true",
-                    help="ours with ppo.compile=true; the first compile is timed separately and excluded")
+                    help="also ours with ppo.compile=true (a third implementation in the same runs); "
+                         "its first compile is timed separately and excluded")
     ap.add_argument("--quick", action="store_true", help="2 seeds (timing ratio; returns are indicative only)")
     ap.add_argument("--check-seed", type=int, default=1, help="seed of the teacher-forced update check (-1: skip)")
     args = ap.parse_args()
@@ -229,18 +235,27 @@ def main() -> None:
           f"skrl={skrl.__version__}")
     print(f"ANN {HIDDEN}, {cfg.envs} envs x {cfg.rollouts} rollouts x {cfg.updates} updates, "
           f"{cfg.learning_epochs} epochs, {cfg.mini_batches} minibatch, seeds {seeds[0]}..{seeds[-1]}\n")
-    ours_cfg = dataclasses.replace(cfg, compile=args.compile)
+    impls = ["ours", "skrl"]
+    cfgs = {"ours": cfg}
     if args.compile:
+        impls.insert(1, "ours+compile")
+        cfgs["ours+compile"] = dataclasses.replace(cfg, compile=True)
+        cache = Path(os.environ.get("TORCHINDUCTOR_CACHE_DIR") or Path(tempfile.gettempdir()) /
+                     f"torchinductor_{getpass.getuser()}")
+        warm = cache.is_dir() and any(cache.iterdir())
         t0 = time.perf_counter()
-        run_ours([0], dataclasses.replace(ours_cfg, updates=1))
-        print(f"ours: ppo.compile=true, first compile and 1 update {time.perf_counter() - t0:.1f} s wall "
-              f"(excluded below; later runs reuse the on-disk compile cache)\n")
-    runs = {"ours": [], "skrl": []}
-    fns = {"ours": lambda seed: run_ours([seed], ours_cfg), "skrl": lambda seed: run_skrl(seed, cfg)}
+        run_ours([0], dataclasses.replace(cfgs["ours+compile"], updates=1))
+        print(f"ours+compile: ppo.compile=true, first compile and 1 update {time.perf_counter() - t0:.1f} s wall "
+              f"({'warm' if warm else 'cold'} on-disk compile cache {cache}; excluded below: a sweep worker "
+              f"pays it once per shape)\n")
+    runs = {impl: [] for impl in impls}
+    fns = {"skrl": lambda seed: run_skrl(seed, cfg)}
+    for impl in impls[:-1]:
+        fns[impl] = lambda seed, c=cfgs[impl]: run_ours([seed], c)
     print("| seed | impl | wall s/update | CPU s/update | CPU update | CPU rollout | eval return | load(1m) |")
     print("|---|---|---|---|---|---|---|---|")
     for seed in seeds:
-        for impl in (("ours", "skrl") if seed % 2 == 0 else ("skrl", "ours")):
+        for impl in (impls if seed % 2 == 0 else impls[::-1]):
             r = fns[impl](seed)
             runs[impl].append(r)
             n = r["updates"]
@@ -249,7 +264,7 @@ def main() -> None:
                   f"{r['eval'][0]:.2f} | {os.getloadavg()[0]:.2f} |", flush=True)
     stacked = None
     if not args.no_stack and args.seeds > 1:
-        stacked = run_ours(seeds, ours_cfg)
+        stacked = run_ours(seeds, cfg)
         k, n = args.seeds, stacked["updates"]
         print(f"| {seeds[0]}..{seeds[-1]} | ours, {k} stacked (per seed) | {stacked['total'].wall / n / k:.4f} | "
               f"{stacked['total'].cpu / n / k:.4f} | {stacked['update'].cpu / n / k:.4f} | "
@@ -265,31 +280,33 @@ def main() -> None:
     print("\n| impl | median wall s/update | median CPU s/update | CPU update | CPU rollout | "
           "mean eval return | median eval return | min | seeds >= 475 |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for impl in ("ours", "skrl"):
+    for impl in impls:
         x = rets(impl)
         print(f"| {impl} | {med(impl, lambda r: r['total'].wall):.4f} | {med(impl, lambda r: r['total'].cpu):.4f} | "
               f"{med(impl, lambda r: r['update'].cpu):.4f} | "
               f"{med(impl, lambda r: r['total'].cpu - r['update'].cpu):.4f} | {statistics.mean(x):.2f} | "
               f"{statistics.median(x):.2f} | {min(x):.2f} | {sum(v >= 475 for v in x)}/{len(x)} |")
+    print()
+    for impl in impls[:-1]:
+        def ratio(f):
+            return med("skrl", f) / med(impl, f)
 
-    def ratio(f):
-        return med("skrl", f) / med("ours", f)
-
-    wall, cpu = ratio(lambda r: r["total"].wall), ratio(lambda r: r["total"].cpu)
-    print(f"\nratio skrl/ours s/update: wall {wall:.2f}x, CPU {cpu:.2f}x "
-          f"(update {ratio(lambda r: r['update'].cpu):.2f}x, "
-          f"rollout {ratio(lambda r: r['total'].cpu - r['update'].cpu):.2f}x CPU); "
-          f"target >= 1.5x: {'met' if min(wall, cpu) >= 1.5 else 'NOT met'}")
+        wall, cpu = ratio(lambda r: r["total"].wall), ratio(lambda r: r["total"].cpu)
+        print(f"ratio skrl/{impl} s/update: wall {wall:.2f}x, CPU {cpu:.2f}x "
+              f"(update {ratio(lambda r: r['update'].cpu):.2f}x, "
+              f"rollout {ratio(lambda r: r['total'].cpu - r['update'].cpu):.2f}x CPU); "
+              f"target >= 1.5x: {'met' if min(wall, cpu) >= 1.5 else 'NOT met'}")
     if stacked is not None:
         per_seed = stacked["total"].cpu / stacked["updates"] / args.seeds
         print(f"ratio skrl/ours-{args.seeds}-stacked CPU s/update per seed: "
               f"{med('skrl', lambda r: r['total'].cpu) / per_seed:.2f}x")
-    mean_r = statistics.mean(rets("ours")) / statistics.mean(rets("skrl"))
-    med_r = statistics.median(rets("ours")) / statistics.median(rets("skrl"))
-    print(f"ratio ours/skrl eval return: median {med_r:.3f}, mean {mean_r:.3f}; within 5%: "
-          f"median {'yes' if abs(med_r - 1) <= 0.05 else 'NO'}, mean {'yes' if abs(mean_r - 1) <= 0.05 else 'NO'}"
-          + (f" (only {args.seeds} seeds: a seed that fails, as some do with either library, decides it)"
-             if args.seeds < 5 else ""))
+    for impl in impls[:-1]:
+        mean_r = statistics.mean(rets(impl)) / statistics.mean(rets("skrl"))
+        med_r = statistics.median(rets(impl)) / statistics.median(rets("skrl"))
+        print(f"ratio {impl}/skrl eval return: median {med_r:.3f}, mean {mean_r:.3f}; within 5%: "
+              f"median {'yes' if abs(med_r - 1) <= 0.05 else 'NO'}, mean {'yes' if abs(mean_r - 1) <= 0.05 else 'NO'}"
+              + (f" (only {args.seeds} seeds: a seed that fails, as some do with either library, decides it)"
+                 if args.seeds < 16 else ""))
     if args.check_seed >= 0:
         worst, lr_differs = check_same_update(args.check_seed, cfg)
         print(f"same-update check (seed {args.check_seed}, {cfg.updates} teacher-forced updates on our rollouts): "

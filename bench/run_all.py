@@ -8,8 +8,8 @@ stdout verbatim, one section per script, under a header with the machine, the
 versions, the date and the load, and a summary of every ratio line.
 
 ``--quick`` runs each script with the reduced options in :data:`QUICK` (the
-report says so and lists them); without it each runs with its defaults, which
-on this 2-core machine takes hours (the grid cost alone trains 60 full runs).
+report says so and lists them); without it each runs with its defaults or the
+options in :data:`FULL`, about an hour on this 2-core machine.
 
     python bench/run_all.py [--quick] [--only bench_skrl.py ...] [--timeout S] [--out BENCHMARKS.md]
     python bench/run_all.py --render    # rewrite BENCHMARKS.md from the last run's saved output
@@ -45,8 +45,15 @@ QUICK: dict[str, list[str]] = {
     "bench_ant_env.py": ["--envs", "512", "--steps", "5", "--repeats", "1"],
     "bench_ant_learning.py": ["--envs", "64", "--eval-envs", "8", "--updates", "2"],
     "bench_tracking.py": ["--members", "4", "--samples", "100", "--skip-grid"],
-    "bench_skrl.py": [],  # the full 5-seed comparison: minutes, and returns need the seeds
+    "bench_skrl.py": ["--seeds", "5", "--compile"],  # minutes; 5 seeds give the timing, not the returns
     "bench_grid_cost.py": ["--quick"],
+}
+# Options of a full run where a script's defaults are not what the report wants.
+FULL: dict[str, list[str]] = {
+    "bench_skrl.py": ["--compile"],
+    # Every update costs the same (fixed batch), so 10 timed updates per run
+    # extrapolate the 100-update budget; the evaluation runs in full.
+    "bench_grid_cost.py": ["--updates", "10"],
 }
 ORDER = list(QUICK)  # scripts run in this order, then any others by name
 TIMEOUT_QUICK, TIMEOUT_FULL = 900, 6 * 3600
@@ -144,7 +151,7 @@ def as_markdown(stdout: str) -> str:
 def report(results: list[tuple[Path, list[str], dict]], quick: bool, started: str, machine: str,
            header: dict[str, str]) -> str:
     mode = ("quick: each script with the reduced options shown (figures from short runs; ratios are "
-            "the meaningful part)" if quick else "full: each script with its default options")
+            "the meaningful part)" if quick else "full: each script with its default options, except those shown")
     lines = [
         "# Benchmarks",
         "",
@@ -205,7 +212,7 @@ def main() -> int:
     results = []
     RAW.parent.mkdir(parents=True, exist_ok=True)
     for path in scripts(args.only):
-        opts = QUICK.get(path.name, []) if args.quick else []
+        opts = QUICK.get(path.name, []) if args.quick else FULL.get(path.name, [])
         print(f"run_all: {path.name} {' '.join(opts)} (timeout {timeout:.0f} s)", flush=True)
         r = run(path, opts, timeout)
         print(f"run_all: {path.name}: {r['status']}, {r['wall']:.0f} s", flush=True)
