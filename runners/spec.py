@@ -71,7 +71,10 @@ class PPOConfig:
     CPU, no chunking on GPU; -1 = never chunk."""
     compile: bool = False
     """Compile the PPO loss with ``torch.compile`` (same arithmetic, fused
-    kernels: ~1.3-1.9x per update on CPU after a first compile of 10-20 s)."""
+    kernels). Measured on the 2-core CPU for the Cartpole ANN [32,32]: about
+    1.2x faster per update than eager. Each shape compiles once per process,
+    28 s cold or ~5 s from the on-disk cache, and later jobs in the same
+    worker reuse it (bench/bench_skrl.py --compile)."""
 
 
 @dataclass

@@ -84,8 +84,11 @@ class ExecutorConfig:
     """slurm: submitit cluster, slurm | local (subprocesses here) | debug (in-process)."""
     partition: str = ""
     """slurm: partition ("" = the cluster's default)."""
-    timeout_min: int = 240
-    """slurm: time limit per job in minutes."""
+    timeout_min: float = 0.0
+    """Time limit per job attempt, in minutes; 0 = none. local, ray: an attempt
+    still running then is stopped (its worker killed) and recorded as
+    ``timed_out``, retried while ``max_attempts`` allows; slurm: the job's time
+    limit, which Slurm enforces (required, > 0; conf/executor/slurm.yaml: 240)."""
     slurm: dict[str, Any] = field(default_factory=dict)
     """slurm: extra submitit parameters, passed as slurm_KEY=VALUE."""
     poll_seconds: float = 0.0
@@ -270,6 +273,9 @@ def validate(c: SweepConfig) -> None:
     _at_least("executor.threads_per_worker", ex.threads_per_worker, 0)
     _at_least("executor.jobs_per_gpu", ex.jobs_per_gpu, 1)
     _at_least("executor.gpus", ex.gpus, 0)
+    if not ex.timeout_min >= 0 or (ex.name == "slurm" and ex.timeout_min <= 0):
+        raise ConfigError(f"executor.timeout_min: {ex.timeout_min}; allowed: minutes "
+                          + ("> 0 (Slurm needs a time limit)" if ex.name == "slurm" else ">= 0 (0 = no limit)"))
     if ex.name == "slurm" and ex.cluster not in SUBMITIT_CLUSTERS:
         _bad("executor.cluster", repr(ex.cluster), SUBMITIT_CLUSTERS)
     if ex.name == "ray":

@@ -171,6 +171,9 @@ def _dispatch(cfg: SweepConfig, ledger: Ledger, jobs: list[Job], sweep_dir: Path
     tries: dict[str, int] = {}  # attempts in this invocation
     inflight: dict[str, tuple[int, float]] = {}  # job_id -> (attempt, started)
     previous = _on_signal(signal.SIGTERM)
+    # The driver enforces the time limit where it sees attempts start; Slurm
+    # enforces its own (a queued job has not started when it is submitted).
+    limit = 60 * cfg.executor.timeout_min if cfg.executor.name != "slurm" else 0.0
     ex = None
     try:
         ex = executors.make(cfg, sweep_dir, feed.size)
@@ -192,7 +195,10 @@ def _dispatch(cfg: SweepConfig, ledger: Ledger, jobs: list[Job], sweep_dir: Path
                 inflight[job.job_id] = (attempt.attempt, started)
                 log.info("start %s attempt %d on %s", job.job_id, attempt.attempt, worker)
                 progress.running(len(inflight))
-            for ev in ex.poll():
+            events = ex.poll()
+            if limit:
+                events += _overdue(ex, inflight, limit, {e.job_id for e in events if e.kind != "progress"})
+            for ev in events:
                 if ev.kind == "progress" or ev.job_id not in inflight:
                     continue
                 job = by_id[ev.job_id]
@@ -220,7 +226,7 @@ def _dispatch(cfg: SweepConfig, ledger: Ledger, jobs: list[Job], sweep_dir: Path
                     feed.pruned(job, ev.error)
                 else:
                     final = tries[job.job_id] >= cfg.max_attempts
-                    outcome = "error" if ev.kind == "error" else "worker_died"
+                    outcome = ev.kind if ev.kind in ("error", "timed_out") else "worker_died"
                     ledger.fail_attempt(job, attempt_no, outcome, ev.error, ev.worker, now, final)
                     log.warning("%s %s attempt %d: %s%s", outcome, job.job_id, attempt_no,
                                 last_line(ev.error), "; giving up" if final else "; will retry")
@@ -247,6 +253,19 @@ def _dispatch(cfg: SweepConfig, ledger: Ledger, jobs: list[Job], sweep_dir: Path
         for job_id, (attempt_no, _) in inflight.items():
             ledger.fail_attempt(by_id[job_id], attempt_no, "worker_died",
                                 "the driver stopped before this attempt finished", "", now, final=False)
+
+
+def _overdue(ex, inflight: dict[str, tuple[int, float]], limit: float, answered: set[str]) -> list:
+    """Cancel the attempts running longer than ``limit`` seconds (other than
+    those with an answer in this poll); a ``timed_out`` event for each."""
+    now, events = time.time(), []
+    for job_id, (_, started) in inflight.items():
+        if job_id not in answered and now - started > limit:
+            worker = ex.cancel(job_id)
+            events.append(executors.Event(
+                "timed_out", job_id, worker=worker,
+                error=f"stopped after {now - started:.0f} s: past executor.timeout_min={limit / 60:g}"))
+    return events
 
 
 def _on_signal(sig):

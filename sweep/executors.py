@@ -3,13 +3,16 @@ through submitit. All three run :func:`sweep.worker.execute` and answer the
 driver with the same :class:`Event` s, so the ledger and the retry rules are
 the driver's alone.
 
-An executor has four calls: ``free()`` (how many more attempts it takes now),
+An executor has five calls: ``free()`` (how many more attempts it takes now),
 ``submit(attempt)`` (fills in the attempt's device and threads, returns a
-worker label), ``poll(timeout)`` (events since the last poll) and ``close()``.
+worker label), ``poll(timeout)`` (events since the last poll), ``cancel(job_id)``
+(stop an attempt the driver gave up on, e.g. past ``executor.timeout_min``;
+nothing more is reported for it; returns its worker label) and ``close()``.
 """
 from __future__ import annotations
 
 import logging
+import math
 import multiprocessing as mp
 import multiprocessing.connection
 import os
@@ -33,7 +36,8 @@ class Event:
 
     kind: str
     """done | error (the job raised) | died (its worker process ended) | progress
-    | pruned (a search trial stopped itself; ``error`` says why)."""
+    | pruned (a search trial stopped itself; ``error`` says why) | timed_out
+    (made by the driver when it cancels an attempt past its time limit)."""
     job_id: str
     records: list[dict] | None = None
     """kind=done: the runner's records, one per member seed."""
@@ -162,6 +166,16 @@ class LocalPool:
         except (BrokenPipeError, OSError):
             pass  # it died: poll() sees the sentinel and reports the job
         return f"local:{slot.index}:{slot.proc.pid}"
+
+    def cancel(self, job_id: str) -> str:
+        """Kill the worker holding ``job_id`` and start a fresh one in its slot."""
+        slot = next(s for s in self.slots if s.job_id == job_id)
+        label = f"local:{slot.index}:{slot.proc.pid}"
+        slot.proc.kill()
+        slot.proc.join()
+        slot.conn.close()
+        self._start(slot)
+        return label
 
     def poll(self, timeout: float | None = None) -> list[Event]:
         timeout = self.poll_seconds if timeout is None else timeout
@@ -305,6 +319,12 @@ class RayExecutor(_Remote):
                 events.append(Event("died", job_id, error=f"{type(e).__name__}: {e}", worker="ray"))
         return events
 
+    def cancel(self, job_id: str) -> str:
+        ref = next(r for r, j in self.inflight.items() if j == job_id)
+        self.ray.cancel(ref, force=True)   # force: kills the worker process running it
+        del self.inflight[ref]
+        return "ray"
+
     def close(self) -> None:
         for ref in self.inflight:
             self.ray.cancel(ref, force=True)
@@ -333,7 +353,7 @@ class SubmititExecutor(_Remote):
         self.submitit = submitit
         ex = cfg.executor
         self.executor = submitit.AutoExecutor(folder=str(sweep_dir / "submitit" / "%j"), cluster=ex.cluster)
-        params = {"timeout_min": ex.timeout_min, "cpus_per_task": place.threads,
+        params = {"timeout_min": math.ceil(ex.timeout_min), "cpus_per_task": place.threads,
                   "name": f"sweep-{cfg.name}"}
         if place.devices[0] == "cuda":
             params["gpus_per_node"] = 1
@@ -371,6 +391,11 @@ class SubmititExecutor(_Remote):
             if events or not self.inflight or time.monotonic() >= deadline:
                 return events
             time.sleep(min(1.0, self.poll_seconds))  # submitit caches sacct calls itself
+
+    def cancel(self, job_id: str) -> str:
+        job = self.inflight.pop(job_id)
+        job.cancel(check=False)
+        return f"submitit:{job.job_id}"
 
     def close(self) -> None:
         for job in self.inflight.values():

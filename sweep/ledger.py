@@ -180,7 +180,7 @@ class Ledger:
 
     def fail_attempt(self, job: Job, attempt: int, outcome: str, error: str, worker: str,
                      now: float, final: bool, status: str = "failed") -> None:
-        """Store a failed attempt (outcome 'error', 'worker_died' or 'pruned').
+        """Store a failed attempt (outcome 'error', 'worker_died', 'timed_out' or 'pruned').
         final: no attempts left in this invocation, so the job and its runs get
         ``status`` ('failed', or 'pruned' for a search trial stopped by its pruner)."""
         self.con.execute("UPDATE attempts SET finished_at = ?, outcome = ?, error = ?, worker = ? "

@@ -44,6 +44,13 @@ def die_once(spec, on_update=None):
     return fake(spec, on_update)
 
 
+def hang_once(spec, on_update=None):
+    """The first attempt of a selected job hangs (sleeps ``hang`` seconds, far
+    past any time limit the test sets); the retry succeeds."""
+    _once(spec, lambda: time.sleep(float(spec.task_options.get("hang", 600))))
+    return fake(spec, on_update)
+
+
 def _once(spec, fault) -> None:
     if not _selected(spec):
         return

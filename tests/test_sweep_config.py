@@ -101,6 +101,8 @@ BAD = [
     (["seeds=0"], "seeds"),
     (["seeds=abc"], "seeds"),
     (["max_attempts=0"], "max_attempts"),
+    (["executor.timeout_min=-1"], "executor.timeout_min"),
+    (["executor=slurm", "executor.timeout_min=0"], "executor.timeout_min"),
     (["device=tpu"], "device"),
     (["runner=nowhere:fn"], "runner"),
     (["grid.topologies=[[64]"], "grid.topologies"),

@@ -87,6 +87,23 @@ def test_worker_death_costs_one_attempt(tmp_path):
     assert query(tmp_path, "SELECT COUNT(*) FROM attempts WHERE outcome != 'ok'") == [(4,)]
 
 
+def test_attempt_past_the_time_limit_is_killed_and_retried(tmp_path):
+    """executor.timeout_min: the hung attempt's worker is killed, the attempt
+    recorded as timed_out, the retry completes; the other jobs are unaffected."""
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    t0 = time.monotonic()
+    code = sweep(tmp_path, "executor.timeout_min=0.05", f"+task.options.marker_dir={marks}",
+                 "+task.options.fail_net=snn", "+task.options.fail_width=8", runner="hang_once")
+    assert code == 0 and time.monotonic() - t0 < 120   # not the 600 s hang
+    assert {s for (s,) in query(tmp_path, "SELECT status FROM runs")} == {"ok"}
+    rows = query(tmp_path, "SELECT attempt, outcome, error, worker FROM attempts "
+                           "WHERE job_id = 'cartpole.snn.8.s0' ORDER BY attempt")
+    assert [(r[0], r[1]) for r in rows] == [(1, "timed_out"), (2, "ok")]
+    assert "executor.timeout_min=0.05" in rows[0][2] and rows[0][3].startswith("local:")
+    assert query(tmp_path, "SELECT COUNT(*) FROM attempts WHERE outcome != 'ok'") == [(2,)]
+
+
 def test_raising_job_fails_after_max_attempts_others_complete(tmp_path):
     code = sweep(tmp_path, "max_attempts=2", "+task.options.fail_net=snn", "+task.options.fail_width=8",
                  runner="raising")

@@ -88,3 +88,23 @@ def test_submitit_job_killed_is_retried(tmp_path):
     con = sqlite3.connect(folder / "ledger.sqlite")
     assert con.execute("SELECT attempt, outcome FROM attempts WHERE job_id = 'cartpole.snn.8.s0' "
                        "ORDER BY attempt").fetchall() == [(1, "worker_died"), (2, "ok")]
+
+
+@pytest.mark.skipif(not HAS_RAY, reason="ray is not installed (pip install ray); it is optional")
+def test_ray_attempt_past_the_time_limit_is_cancelled_and_retried(tmp_path):
+    """executor.timeout_min under Ray: the hung task is force-cancelled (its
+    worker process killed), recorded as timed_out, and the retry completes."""
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    folder = tmp_path / "sweep"
+    code = main(["+experiment=smoke", "grid.topologies=[[4],[8]]", "seeds=1", "report=false",
+                 "runner=tests.sweep_runners:hang_once", f"+task.options.marker_dir={marks}",
+                 "+task.options.fail_net=snn", "+task.options.fail_width=8", f"results_dir={folder}",
+                 "executor=ray", "executor.workers=2", "executor.timeout_min=0.1"])
+    assert code == 0
+    con = sqlite3.connect(folder / "ledger.sqlite")
+    rows = con.execute("SELECT attempt, outcome, error FROM attempts WHERE job_id = 'cartpole.snn.8.s0' "
+                       "ORDER BY attempt").fetchall()
+    assert [(a, o) for a, o, _ in rows] == [(1, "timed_out"), (2, "ok")]
+    assert "timeout_min" in rows[0][2]
+    assert {s for (s,) in con.execute("SELECT status FROM runs")} == {"ok"}
