@@ -73,38 +73,35 @@ def test_placement_splits_cores_and_gpus(monkeypatch):
         assert executors.placement(ray, 60).devices == ["cuda"]
 
 
-@pytest.mark.slow
-def test_submitit_job_killed_is_retried(tmp_path):
-    """A Slurm job whose process is SIGKILLed (as by the OOM killer or a node
-    failure) is a dead worker: retried, and the sweep completes."""
+def _fault_once(tmp_path, runner: str, executor: list[str]) -> list[tuple]:
+    """The smoke sweep with a once-only fault (tests/sweep_runners.py) in the
+    snn [8] job; it must complete. Returns that job's (attempt, outcome, error)."""
     marks = tmp_path / "marks"
     marks.mkdir()
     folder = tmp_path / "sweep"
     code = main(["+experiment=smoke", "grid.topologies=[[4],[8]]", "seeds=1", "report=false",
-                 "runner=tests.sweep_runners:die_once", f"+task.options.marker_dir={marks}",
+                 f"runner=tests.sweep_runners:{runner}", f"+task.options.marker_dir={marks}",
                  "+task.options.fail_net=snn", "+task.options.fail_width=8", f"results_dir={folder}",
-                 "executor=slurm", "executor.cluster=local", "executor.workers=2"])
+                 *executor])
     assert code == 0
     con = sqlite3.connect(folder / "ledger.sqlite")
-    assert con.execute("SELECT attempt, outcome FROM attempts WHERE job_id = 'cartpole.snn.8.s0' "
-                       "ORDER BY attempt").fetchall() == [(1, "worker_died"), (2, "ok")]
+    assert {s for (s,) in con.execute("SELECT status FROM runs")} == {"ok"}
+    return con.execute("SELECT attempt, outcome, error FROM attempts WHERE job_id = 'cartpole.snn.8.s0' "
+                       "ORDER BY attempt").fetchall()
+
+
+@pytest.mark.slow
+def test_submitit_job_killed_is_retried(tmp_path):
+    """A Slurm job whose process is SIGKILLed (as by the OOM killer or a node
+    failure) is a dead worker: retried, and the sweep completes."""
+    rows = _fault_once(tmp_path, "die_once", ["executor=slurm", "executor.cluster=local", "executor.workers=2"])
+    assert [(a, o) for a, o, _ in rows] == [(1, "worker_died"), (2, "ok")]
 
 
 @pytest.mark.skipif(not HAS_RAY, reason="ray is not installed (pip install ray); it is optional")
 def test_ray_attempt_past_the_time_limit_is_cancelled_and_retried(tmp_path):
     """executor.timeout_min under Ray: the hung task is force-cancelled (its
     worker process killed), recorded as timed_out, and the retry completes."""
-    marks = tmp_path / "marks"
-    marks.mkdir()
-    folder = tmp_path / "sweep"
-    code = main(["+experiment=smoke", "grid.topologies=[[4],[8]]", "seeds=1", "report=false",
-                 "runner=tests.sweep_runners:hang_once", f"+task.options.marker_dir={marks}",
-                 "+task.options.fail_net=snn", "+task.options.fail_width=8", f"results_dir={folder}",
-                 "executor=ray", "executor.workers=2", "executor.timeout_min=0.1"])
-    assert code == 0
-    con = sqlite3.connect(folder / "ledger.sqlite")
-    rows = con.execute("SELECT attempt, outcome, error FROM attempts WHERE job_id = 'cartpole.snn.8.s0' "
-                       "ORDER BY attempt").fetchall()
+    rows = _fault_once(tmp_path, "hang_once", ["executor=ray", "executor.workers=2", "executor.timeout_min=0.1"])
     assert [(a, o) for a, o, _ in rows] == [(1, "timed_out"), (2, "ok")]
     assert "timeout_min" in rows[0][2]
-    assert {s for (s,) in con.execute("SELECT status FROM runs")} == {"ok"}
