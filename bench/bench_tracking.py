@@ -82,6 +82,16 @@ def time_train(net: str, topology: list[int], k: int, samples: int, device: torc
     return best
 
 
+def best_of(n: int, *calls) -> list[float]:
+    """The smallest of n results of each call, the calls interleaved so that a
+    load swing on the shared cores hits all of them alike."""
+    best = [float("inf")] * len(calls)
+    for _ in range(n):
+        for i, call in enumerate(calls):
+            best[i] = min(best[i], call())
+    return best
+
+
 def time_val(topology: list[int], k: int, samples: int, device: torch.device) -> float:
     """Seconds of validating one ``eval_batch`` of signals of ``samples`` for K members."""
     model, _ = setup("sg", topology, k, device)
@@ -143,15 +153,18 @@ def main() -> None:
     print(f"| net | topology | K=1 | K={k} stacked (all members) | stacked / sequential |")
     print("|---|---|---|---|---|")
     lsg_over_sg = []
+    nets = ("sg", "lsg")
+    time_train("sg", [64], 1, args.samples, device)  # the process's first timing runs slow: discarded
     for topology in ([64], [256, 256]):
-        per = {}
-        for net in ("sg", "lsg"):
-            t1 = time_train(net, topology, 1, args.samples, device)
-            tk = time_train(net, topology, k, args.samples, device)
-            per[net] = t1
-            steps = FULL.batch_size * args.samples
-            print(f"| {net} | {topology} | {steps / t1:,.0f} | {k * steps / tk:,.0f} | {k * t1 / tk:.2f}x |")
-        lsg_over_sg.append(per["lsg"] / per["sg"])
+        # SG and LSG interleaved, best of 3 or more: their ratio prices LSG in the grid estimate.
+        t1, tk = ({net: t for net, t in zip(nets, best_of(max(3, REPEATS), *(
+            lambda net=net: time_train(net, topology, members, args.samples, device) for net in nets)))}
+            for members in (1, k))
+        steps = FULL.batch_size * args.samples
+        for net in nets:
+            print(f"| {net} | {topology} | {steps / t1[net]:,.0f} | {k * steps / tk[net]:,.0f} | "
+                  f"{k * t1[net] / tk[net]:.2f}x |")
+        lsg_over_sg.append(t1["lsg"] / t1["sg"])
     t_short = time_train("sg", [64], 1, args.samples, device)
     t_full = time_train("sg", [64], 1, FULL.samples, device)
     print(f"\nlinearity in length, sg [64] K=1: {FULL.samples} samples took {t_full / t_short:.2f}x the time of "

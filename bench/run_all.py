@@ -12,6 +12,9 @@ report says so and lists them); without it each runs with its defaults or the
 options in :data:`FULL`, about an hour on this 2-core machine.
 
     python bench/run_all.py [--quick] [--only bench_skrl.py ...] [--timeout S] [--out BENCHMARKS.md]
+
+``--only`` reruns the named scripts and keeps the other sections of the last
+run of the same mode; a kept section says when and at which commit it ran.
     python bench/run_all.py --render    # rewrite BENCHMARKS.md from the last run's saved output
 
 The raw output of the last run is kept in results/benchmarks/run_all.json
@@ -155,8 +158,10 @@ def report(results: list[tuple[Path, list[str], dict]], quick: bool, started: st
     lines = [
         "# Benchmarks",
         "",
-        f"Written by `python bench/run_all.py{' --quick' if quick else ''}` from one real run; do not edit by "
-        "hand, rerun it. Every script measures a peer in the same run and prints the ratio: timings on the "
+        f"Written by `python bench/run_all.py{' --quick' if quick else ''}` from "
+        + ("real runs (a section kept from an earlier run says when and at which commit it ran)"
+           if any(r.get("date", started) != started for _, _, r in results) else "one real run")
+        + "; do not edit by hand, rerun it. Every script measures a peer in the same run and prints the ratio: timings on the "
         "shared 2-core machine are only comparable within one script's run, so read the ratios, and the "
         "load beside them.",
         "",
@@ -177,15 +182,29 @@ def report(results: list[tuple[Path, list[str], dict]], quick: bool, started: st
                      f"{r['status']} | {r['wall']:.0f} | {r['load'][0]:.2f} -> {r['load'][1]:.2f} | "
                      f"{ratios.replace('|', '/')} |")
     for path, args, r in results:
+        when = (f", run {r['date']} at commit {r['commit']}"
+                if (r.get("date"), r.get("commit")) not in ((started, header["commit"]), (None, None)) else "")
         lines += ["", f"## {path.stem}", "", f"{title(path)}", "",
                   f"`{' '.join(['python', 'bench/' + path.name, *args])}`"
-                  f" — {r['status']}, {r['wall']:.0f} s, load(1m) {r['load'][0]:.2f} -> {r['load'][1]:.2f}", ""]
+                  f" — {r['status']}, {r['wall']:.0f} s, load(1m) {r['load'][0]:.2f} -> {r['load'][1]:.2f}{when}", ""]
         lines.append(as_markdown(r["stdout"]) or "_(printed nothing)_")
         if r["rc"] != 0:
             tail = "\n".join(r["stderr"].rstrip().splitlines()[-20:])
             lines += ["", "<details><summary>stderr (last 20 lines)</summary>", "", "```text", tail, "```",
                       "", "</details>"]
     return "\n".join(lines) + "\n"
+
+
+def _kept_results(only: list[str], quick: bool) -> dict[str, dict]:
+    """With --only: the last run's results of the same mode, by script (each
+    with the date and commit it ran at), to keep beside the rerun ones."""
+    if not only or not RAW.exists():
+        return {}
+    raw = json.loads(RAW.read_text())
+    if raw["quick"] != quick:
+        return {}
+    return {r["script"]: {"date": raw["started"], "commit": raw["header"]["commit"], **r}
+            for r in raw["results"]}
 
 
 def main() -> int:
@@ -211,10 +230,17 @@ def main() -> int:
     header = {"versions": versions(), "commit": commit()}
     results = []
     RAW.parent.mkdir(parents=True, exist_ok=True)
-    for path in scripts(args.only):
+    kept = _kept_results(args.only, args.quick)
+    rerun = {p.name for p in scripts(args.only)}
+    for path in scripts([]):
+        if path.name not in rerun:
+            if path.name in kept:  # --only: the other sections stay, with their own date and commit
+                results.append((path, kept[path.name]["args"], kept[path.name]))
+            continue
         opts = QUICK.get(path.name, []) if args.quick else FULL.get(path.name, [])
         print(f"run_all: {path.name} {' '.join(opts)} (timeout {timeout:.0f} s)", flush=True)
         r = run(path, opts, timeout)
+        r.update(date=started, commit=header["commit"])
         print(f"run_all: {path.name}: {r['status']}, {r['wall']:.0f} s", flush=True)
         results.append((path, opts, r))
         # Partial report and raw output as we go: a later timeout loses nothing.
