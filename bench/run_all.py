@@ -228,28 +228,35 @@ def main() -> int:
     # The scripts set their own threads and print them; the header keeps the rest.
     machine = re.sub(r" (threads|load\(1m\))=\S+| date=.*$", "", machine_line(threads=1)).removeprefix("machine: ")
     header = {"versions": versions(), "commit": commit()}
-    results = []
     RAW.parent.mkdir(parents=True, exist_ok=True)
     kept = _kept_results(args.only, args.quick)
     rerun = {p.name for p in scripts(args.only)}
-    for path in scripts([]):
+    # Every section in report order; a rerun one keeps its earlier result
+    # until the new one is in, so an interrupted run loses nothing.
+    plan = [[path, kept.get(path.name, {}).get("args", []), kept.get(path.name)] for path in scripts([])
+            if path.name in rerun or path.name in kept]
+
+    def save() -> None:
+        results = [(path, opts, r) for path, opts, r in plan if r is not None]
+        RAW.write_text(json.dumps({"quick": args.quick, "started": started, "machine": machine, "header": header,
+                                   "results": [{"script": p.name, "args": a, **x} for p, a, x in results]},
+                                  indent=1))
+        Path(args.out).write_text(report(results, args.quick, started, machine, header))
+
+    for item in plan:
+        path = item[0]
         if path.name not in rerun:
-            if path.name in kept:  # --only: the other sections stay, with their own date and commit
-                results.append((path, kept[path.name]["args"], kept[path.name]))
             continue
         opts = QUICK.get(path.name, []) if args.quick else FULL.get(path.name, [])
         print(f"run_all: {path.name} {' '.join(opts)} (timeout {timeout:.0f} s)", flush=True)
         r = run(path, opts, timeout)
         r.update(date=started, commit=header["commit"])
         print(f"run_all: {path.name}: {r['status']}, {r['wall']:.0f} s", flush=True)
-        results.append((path, opts, r))
-        # Partial report and raw output as we go: a later timeout loses nothing.
-        RAW.write_text(json.dumps({"quick": args.quick, "started": started, "machine": machine, "header": header,
-                                   "results": [{"script": p.name, "args": a, **x} for p, a, x in results]},
-                                  indent=1))
-        Path(args.out).write_text(report(results, args.quick, started, machine, header))
+        item[1:] = [opts, r]
+        save()  # partial report and raw output as we go: a later timeout loses nothing
+    save()
     print(f"run_all: wrote {args.out}")
-    return 0 if all(r["rc"] == 0 for _, _, r in results) else 1
+    return 0 if all(r["rc"] == 0 for path, _, r in plan if path.name in rerun) else 1
 
 
 if __name__ == "__main__":
