@@ -156,8 +156,9 @@ def main() -> None:
     nets = ("sg", "lsg")
     time_train("sg", [64], 1, args.samples, device)  # the process's first timing runs slow: discarded
     for topology in ([64], [256, 256]):
-        # SG and LSG interleaved, best of 3 or more: their ratio prices LSG in the grid estimate.
-        t1, tk = ({net: t for net, t in zip(nets, best_of(max(3, REPEATS), *(
+        # SG and LSG interleaved over 3 rounds (each a best of --repeats): their
+        # ratio prices LSG in the grid estimate.
+        t1, tk = ({net: t for net, t in zip(nets, best_of(3, *(
             lambda net=net: time_train(net, topology, members, args.samples, device) for net in nets)))}
             for members in (1, k))
         steps = FULL.batch_size * args.samples

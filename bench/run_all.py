@@ -12,10 +12,10 @@ report says so and lists them); without it each runs with its defaults or the
 options in :data:`FULL`, about an hour on this 2-core machine.
 
     python bench/run_all.py [--quick] [--only bench_skrl.py ...] [--timeout S] [--out BENCHMARKS.md]
+    python bench/run_all.py --render    # rewrite BENCHMARKS.md from the last run's saved output
 
 ``--only`` reruns the named scripts and keeps the other sections of the last
 run of the same mode; a kept section says when and at which commit it ran.
-    python bench/run_all.py --render    # rewrite BENCHMARKS.md from the last run's saved output
 
 The raw output of the last run is kept in results/benchmarks/run_all.json
 (ignored by git), so the report can be re-rendered without rerunning.
@@ -254,7 +254,6 @@ def main() -> int:
         print(f"run_all: {path.name}: {r['status']}, {r['wall']:.0f} s", flush=True)
         item[1:] = [opts, r]
         save()  # partial report and raw output as we go: a later timeout loses nothing
-    save()
     print(f"run_all: wrote {args.out}")
     return 0 if all(r["rc"] == 0 for path, _, r in plan if path.name in rerun) else 1
 

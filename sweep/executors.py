@@ -6,8 +6,10 @@ the driver's alone.
 An executor has five calls: ``free()`` (how many more attempts it takes now),
 ``submit(attempt)`` (fills in the attempt's device and threads, returns a
 worker label), ``poll(timeout)`` (events since the last poll), ``cancel(job_id)``
-(stop an attempt the driver gave up on, e.g. past ``executor.timeout_min``;
-nothing more is reported for it; returns its worker label) and ``close()``.
+(stop an attempt past ``executor.timeout_min``; nothing more is reported for
+it; returns its worker label) and ``close()``. The driver enforces the time
+limit of local and Ray attempts; Slurm enforces its own, so submitit has no
+``cancel``.
 """
 from __future__ import annotations
 
@@ -27,7 +29,6 @@ from sweep.provenance import REPO_ROOT
 from sweep.worker import Attempt, execute_captured, serve
 
 log = logging.getLogger("sweep")
-
 
 
 @dataclass
@@ -391,11 +392,6 @@ class SubmititExecutor(_Remote):
             if events or not self.inflight or time.monotonic() >= deadline:
                 return events
             time.sleep(min(1.0, self.poll_seconds))  # submitit caches sacct calls itself
-
-    def cancel(self, job_id: str) -> str:
-        job = self.inflight.pop(job_id)
-        job.cancel(check=False)
-        return f"submitit:{job.job_id}"
 
     def close(self) -> None:
         for job in self.inflight.values():
