@@ -7,7 +7,14 @@ time (the deterministic policy stepping all 512 evaluation envs for a full
 ``--updates N`` < 100 the training time is extrapolated linearly (every update
 costs the same: fixed batch) and with ``--eval-steps E`` < 500 the evaluation
 likewise; the script says which it used. ``--stack K`` also times K seeds
-stacked in one job (per-seed cost = job cost / K).
+stacked in one job (per-seed cost = job cost / K). Every run is evaluated
+twice (the final policy and skrl's best checkpoint, runners/run.py), so the
+evaluation column counts two evaluations.
+
+The peer, timed in the same run for every SNN cell: the same runs with
+``snn.fused=false``, the unfused LIF operations the sweep used before the
+fused kernels (runners/lif_kernel.py) (``--no-peer`` skips it). The two
+compute the same numbers bit for bit (tests/test_lif_kernel.py).
 
 The grid is 30 topologies x 2 nets x 20 seeds = 1200 runs. Each run is timed
 in CPU seconds of this process (1 thread: what an idle core would take; on
@@ -65,24 +72,29 @@ def name(topology: list[int]) -> str:
     return f"[{topology[0]}]*{len(topology)}"
 
 
-def train_seconds(net: str, topology: list[int], seeds: list[int], updates: int, threads: int) -> tuple[float, float]:
+EVALUATIONS_PER_RUN = 2  # the final policy and the best checkpoint
+
+
+def train_seconds(net: str, topology: list[int], seeds: list[int], updates: int, threads: int,
+                  snn: SNNConfig = SNNConfig()) -> tuple[float, float]:
     """(wall, CPU) training seconds of one job (all its seeds), extrapolated to the full budget."""
     c0 = time.process_time()
     rec = run_group(RunSpec(task="cartpole", net=net, topology=topology, seeds=seeds, threads=threads,
-                            ppo=PPOConfig(updates=updates, eval=False)))[0]
+                            ppo=PPOConfig(updates=updates, eval=False), snn=snn))[0]
     scale = FULL_UPDATES / rec["metrics"]["updates_done"]
     return rec["train_seconds"] * scale, (time.process_time() - c0) * scale
 
 
 @torch.no_grad()
-def eval_seconds(net: str, topology: list[int], seeds: list[int], steps: int) -> tuple[float, float]:
+def eval_seconds(net: str, topology: list[int], seeds: list[int], steps: int,
+                 snn: SNNConfig = SNNConfig()) -> tuple[float, float]:
     """(wall, CPU) seconds of one job's evaluation phase: ``steps`` deterministic
     steps on every evaluation env, extrapolated to a full episode. No early
     stop: a trained policy keeps every episode running to the time limit."""
     cfg = PPOConfig()
     env = make_env("cartpole", [s + EVAL_SEED_OFFSET for s in seeds], cfg.envs)
     model = build_model(net, len(seeds), env.obs_dim, env.act_dim, topology,
-                        member_generators(seeds, "cpu", salt=2), SNNConfig())
+                        member_generators(seeds, "cpu", salt=2), snn)
     agent = PPO(model, cfg, env.obs_dim, torch.device("cpu"), member_generators(seeds, "cpu", salt=3))
     obs, state = env.reset(), model.initial_state(env.envs, "cpu")
     t0, c0 = time.perf_counter(), time.process_time()
@@ -90,7 +102,7 @@ def eval_seconds(net: str, topology: list[int], seeds: list[int], steps: int) ->
         mean, _, state = agent.policy(obs, state)
         obs, _, terminated, truncated = env.step(mean)
         state = state * (~(terminated | truncated)).unsqueeze(-1).to(state.dtype)
-    scale = env.max_episode_steps / steps
+    scale = EVALUATIONS_PER_RUN * env.max_episode_steps / steps
     return (time.perf_counter() - t0) * scale, (time.process_time() - c0) * scale
 
 
@@ -105,6 +117,7 @@ def main() -> None:
     ap.add_argument("--stack", type=int, default=0, help="also time K seeds stacked per job (0: off)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="--updates 1 --eval-steps 20")
+    ap.add_argument("--no-peer", action="store_true", help="skip the unfused-LIF peer of every SNN cell")
     args = ap.parse_args()
     if args.quick:
         args.updates, args.eval_steps = 1, 20
@@ -123,10 +136,13 @@ def main() -> None:
     if args.stack:
         head += f" CPU s/run per seed, K={args.stack} stacked | stacked speed-up |"
         sep += "---|---|"
+    if not args.no_peer:
+        head += " unfused LIF CPU s/run | fused speed-up |"
+        sep += "---|---|"
     head += " paper train s | paper eval s | ours CPU / paper |"
     sep += "---|---|---|"
     print(head + f" load(1m) |\n{sep}---|")
-    grid = {"single": 0.0, "best": 0.0, "wall": 0.0}
+    grid = {"single": 0.0, "best": 0.0, "wall": 0.0, "unfused": 0.0}
     sums = {"train": 0.0, "eval": 0.0}
     for topology in topologies:
         paper_train, paper_eval = PAPER_TABLE2[name(topology)]
@@ -147,6 +163,14 @@ def main() -> None:
                 best = min(single, stacked)
                 row += f" {stacked:.1f} | {single / stacked:.2f}x |"
             grid["best"] += SEEDS_PER_CELL * best
+            if not args.no_peer:
+                unfused = single
+                if net == "snn":
+                    plain = SNNConfig(fused=False)
+                    unfused = (train_seconds(net, topology, [0], args.updates, args.threads, plain)[1]
+                               + eval_seconds(net, topology, [0], args.eval_steps, plain)[1])
+                grid["unfused"] += SEEDS_PER_CELL * unfused
+                row += f" {unfused:.1f} | {unfused / single:.2f}x |" if net == "snn" else " - | - |"
             row += (f" {paper_train:.2f} | {paper_eval:.2f} | {single / (paper_train + paper_eval):.2f} |"
                     f" {os.getloadavg()[0]:.2f} |")
             print(row, flush=True)
@@ -159,6 +183,9 @@ def main() -> None:
     print("|---|---|---|---|")
     print(f"| ours, 1 seed per job, idle machine | {hours(grid['single'])} | {hours(grid['single'] / workers)} | "
           f"{sums['train'] / n_cells:.1f} + {sums['eval'] / n_cells:.1f} |")
+    if not args.no_peer:
+        print(f"| peer: the same with the unfused LIF (snn.fused=false), same run | {hours(grid['unfused'])} | "
+              f"{hours(grid['unfused'] / workers)} | {grid['unfused'] / runs:.1f} |")
     if args.stack:
         print(f"| ours, best of 1 or {args.stack} stacked per topology, idle machine | {hours(grid['best'])} | "
               f"{hours(grid['best'] / workers)} | {grid['best'] / runs:.1f} |")
@@ -170,6 +197,9 @@ def main() -> None:
           f"grid on this machine ({workers} jobs side by side, idle): {hours(grid['single'] / workers)} "
           f"vs paper {hours(paper_run * runs)} (timed {args.updates} of {FULL_UPDATES} updates, "
           f"{args.eval_steps} of 500 eval steps)")
+    if not args.no_peer:
+        print(f"grid speed-up of the fused LIF over the unfused peer, same run: "
+              f"{grid['unfused'] / grid['single']:.2f}x")
     print(f"load(1m) at end: {os.getloadavg()[0]:.2f}")
 
 

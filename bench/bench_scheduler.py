@@ -20,7 +20,7 @@ from pathlib import Path
 if __package__ in (None, ""):  # run as a script: make the repo importable
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-RESULT = {"status": "ok", "reason": None, "eval_return": 0.0, "eval_loss": None, "train_seconds": 0.0,
+RESULT = {"status": "ok", "reason": None, "eval_return": 0.0, "eval_return_best": None, "eval_loss": None, "train_seconds": 0.0,
           "eval_seconds": 0.0, "n_params": 0, "metrics": {}, "curve": {}}
 
 

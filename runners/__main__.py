@@ -64,7 +64,8 @@ def main(argv: list[str]) -> int:
     for r in records:
         score = r["eval_return"] if r["eval_loss"] is None else r["eval_loss"]
         print(json.dumps({"seed": r["seed"], "status": r["status"], "reason": r["reason"],
-                          "eval": score, "train_s": round(r["train_seconds"], 2),
+                          "eval": score, "eval_best": r["eval_return_best"],
+                          "best_update": r["metrics"].get("best_update"), "train_s": round(r["train_seconds"], 2),
                           "eval_s": round(r["eval_seconds"], 2), "n_params": r["n_params"]}))
     if spec.checkpoint:
         print(f"checkpoint: {spec.checkpoint}")

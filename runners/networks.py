@@ -7,10 +7,12 @@ optimizer states stay separate.
 
 All models share one interface, so PPO never asks which kind it has:
 
-    mean, value, new_state = model(obs, state)
+    mean, value, new_state = model(obs, state, need_state=True)
         obs:   [K, B, obs_dim]   (already scaled)
         state: [K, B, state_size]  (state_size 0 for stateless models)
-        mean:  [K, B, act_dim]; value: [K, B]; new_state like state
+        mean:  [K, B, act_dim]; value: [K, B]; new_state like state, or None
+        when ``need_state`` is False (a PPO update's last step of a sequence,
+        where assembling it would be a wasted [K, B, state_size] copy)
 
 and ``model.log_std`` is the state-independent ``[K, act_dim]`` log-std.
 """
@@ -21,6 +23,7 @@ import math
 import torch
 from torch import nn
 
+from . import lif_kernel
 from .spec import SNNConfig
 from .surrogates import spike
 
@@ -75,6 +78,8 @@ class LIF(nn.Module):
         if not self.spiking:
             v = c.decay * v_prev + current
             return v, v
+        if self._fusable(v_prev):
+            return lif_kernel.lif_tick(current, v_prev, c.decay, c.threshold, c.reset, c.surrogate, c.width)
         s_prev = spike(v_prev - c.threshold, c.surrogate, c.width)
         if c.detach_reset:
             s_prev = s_prev.detach()
@@ -83,6 +88,15 @@ class LIF(nn.Module):
         else:
             v = c.decay * v_prev - c.threshold * s_prev + current
         return spike(v - c.threshold, c.surrogate, c.width), v
+
+    def _fusable(self, v_prev: torch.Tensor) -> bool:
+        """The fused kernels compute the same tick when the previous membrane is
+        data (no gradient) and the constants are plain numbers; below
+        ``MIN_ELEMENTS`` their call overhead outweighs the passes they save."""
+        c = self.cfg
+        return (c.fused and v_prev.numel() >= lif_kernel.MIN_ELEMENTS and not v_prev.requires_grad
+                and not any(torch.is_tensor(x) for x in (c.decay, c.threshold, c.width))
+                and lif_kernel.available(v_prev.device.type))
 
 
 class ActorCritic(nn.Module):
@@ -126,14 +140,14 @@ class ActorCritic(nn.Module):
 class ANN(ActorCritic):
     """Linear + ELU hidden layers, linear heads. Carries no state."""
 
-    def forward(self, obs: torch.Tensor, state: torch.Tensor):
+    def forward(self, obs: torch.Tensor, state: torch.Tensor, need_state: bool = True):
         x = obs
         for layer in self.trunk:
             # In place on the fresh affine output: no second [K, B, H] buffer,
             # and autograd takes the ELU gradient from its output.
             x = torch.nn.functional.elu(layer(x), inplace=True)
         out = self.heads(x)
-        return out[..., :self.act_dim], out[..., self.act_dim], state
+        return out[..., :self.act_dim], out[..., self.act_dim], state if need_state else None
 
 
 class SNN(ActorCritic):
@@ -155,7 +169,7 @@ class SNN(ActorCritic):
         self.splits = [*self.topology, act_dim + 1]
         self.state_size = sum(self.splits)
 
-    def forward(self, obs: torch.Tensor, state: torch.Tensor):
+    def forward(self, obs: torch.Tensor, state: torch.Tensor, need_state: bool = True):
         vs = list(torch.split(state, self.splits, dim=-1))
         n = len(self.trunk)
         for _ in range(self.cfg.ticks):
@@ -163,7 +177,7 @@ class SNN(ActorCritic):
             for i, layer in enumerate(self.trunk):
                 x, vs[i] = self.lif(layer(x), vs[i])
             out, vs[n] = self.readout(self.heads(x), vs[n])
-        return out[..., :self.act_dim], out[..., self.act_dim], torch.cat(vs, dim=-1)
+        return out[..., :self.act_dim], out[..., self.act_dim], torch.cat(vs, dim=-1) if need_state else None
 
 
 def build_model(net: str, members: int, obs_dim: int, act_dim: int, topology: list[int],

@@ -192,6 +192,6 @@ class PopSAN(ActorCritic):
             x = torch.relu(layer(x))
         return self.critic[-1](x).squeeze(-1)
 
-    def forward(self, obs: torch.Tensor, state: torch.Tensor):
-        """obs: [K, B, obs_dim], state: [K, B, 0] -> (mean [K, B, A], value [K, B], state)."""
-        return self.decoder(self.actor_rates(obs)), self.value(obs), state
+    def forward(self, obs: torch.Tensor, state: torch.Tensor, need_state: bool = True):
+        """obs: [K, B, obs_dim], state: [K, B, 0] -> (mean [K, B, A], value [K, B], state or None)."""
+        return self.decoder(self.actor_rates(obs)), self.value(obs), state if need_state else None

@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 from typing import Callable
 
+import numpy as np
 import torch
 
 from .networks import ActorCritic
@@ -91,6 +93,8 @@ class EpisodeTracker:
     length: torch.Tensor
     sums: torch.Tensor | None = None
     """[3, K]: finished episodes' total return, total length and count."""
+    finished: list[tuple[torch.Tensor, torch.Tensor]] = field(default_factory=list)
+    """Per step since the last :meth:`take_finished`: (returns [K, N], done [K, N])."""
 
     def add(self, reward: torch.Tensor, done: torch.Tensor) -> None:
         self.ret += reward
@@ -98,6 +102,7 @@ class EpisodeTracker:
         d = done.to(self.ret.dtype)
         step = torch.stack([(self.ret * d).sum(1), (self.length * d).sum(1), d.sum(1)])
         self.sums = step if self.sums is None else self.sums + step
+        self.finished.append((self.ret.clone(), done))
         self.ret = torch.where(done, torch.zeros_like(self.ret), self.ret)
         self.length = torch.where(done, torch.zeros_like(self.length), self.length)
 
@@ -107,6 +112,78 @@ class EpisodeTracker:
         total_return, total_length, n = self.sums
         self.sums = None
         return total_return / n, total_length / n
+
+    def take_finished(self) -> tuple[np.ndarray, np.ndarray]:
+        """The steps since the last call, on the host: (returns, done), each [T, K, N];
+        returns[t, k, n] is the finished episode's return where done[t, k, n]."""
+        ret = torch.stack([r for r, _ in self.finished]).cpu().numpy()
+        done = torch.stack([d for _, d in self.finished]).cpu().numpy()
+        self.finished = []
+        return ret, done
+
+
+class BestCheckpoint:
+    """skrl 1.4's ``best_agent`` rule, per member (skrl/agents/torch/base.py).
+
+    skrl's agent keeps the returns of the last 100 finished episodes (all
+    envs, in env order within a step). At every timestep on which that list is
+    non-empty it appends its mean to "Reward / Total reward (mean)", and it
+    clears that series every ``write_interval`` timesteps. Every
+    ``checkpoint_interval`` timesteps (after that step's PPO update, before the
+    clearing) the mean of the series is the checkpoint's score (-2**31 if the
+    series is empty), and the modules are kept as the best when the score is
+    strictly above the best so far. Timesteps count environment steps per env
+    from 1. ``checkpoint_interval`` must be a multiple of the rollout length, so
+    every checkpoint falls right after an update, as in skrl's examples
+    (Cartpole 80 = 5 updates, Ant 400 = 25 updates).
+
+    Kept: the state dicts of the model and of both scalers at the best
+    checkpoint of each member (rows of member k copied when k improves).
+    """
+
+    NONE = -(2 ** 31)
+
+    def __init__(self, members: int, checkpoint_interval: int, write_interval: int):
+        self.checkpoint_interval, self.write_interval = checkpoint_interval, write_interval
+        self.recent = [deque(maxlen=100) for _ in range(members)]
+        self.series: list[list[float]] = [[] for _ in range(members)]
+        self.score = np.full(members, float(self.NONE))
+        self.update = [None] * members
+        """Per member: the update after which its best checkpoint was taken (None: none yet)."""
+        self.state: dict[str, dict[str, torch.Tensor]] | None = None
+        self.timestep = 0
+
+    def observe(self, returns: np.ndarray, done: np.ndarray, update: int,
+                snapshot: Callable[[], dict[str, dict[str, torch.Tensor]]]) -> None:
+        """Advance over one rollout's steps (returns, done: [T, K, N], from
+        :meth:`EpisodeTracker.take_finished`), after update number ``update``."""
+        improved = np.zeros(len(self.recent), dtype=bool)
+        for t in range(returns.shape[0]):
+            self.timestep += 1
+            for k, recent in enumerate(self.recent):
+                if done[t, k].any():
+                    recent.extend(returns[t, k][done[t, k]].tolist())
+                if recent:
+                    self.series[k].append(float(np.mean(np.array(recent))))
+            if self.checkpoint_interval > 0 and self.timestep % self.checkpoint_interval == 0:
+                for k, series in enumerate(self.series):
+                    score = float(np.mean(series)) if series else float(self.NONE)
+                    if score > self.score[k]:
+                        self.score[k], self.update[k] = score, update
+                        improved[k] = True
+            if self.write_interval > 0 and self.timestep % self.write_interval == 0:
+                self.series = [[] for _ in self.recent]
+        if improved.any():
+            self._keep(snapshot(), torch.from_numpy(improved))
+
+    def _keep(self, current: dict[str, dict[str, torch.Tensor]], rows: torch.Tensor) -> None:
+        if self.state is None:
+            self.state = {part: {key: v.detach().clone() for key, v in sd.items()} for part, sd in current.items()}
+            return
+        for part, sd in current.items():
+            for key, v in sd.items():
+                kept = self.state[part][key]
+                kept[rows.to(kept.device)] = v.detach()[rows.to(v.device)]
 
 
 class PPO:
@@ -129,6 +206,17 @@ class PPO:
             dynamo.recompile_limit = max(dynamo.recompile_limit, COMPILED_SHAPES)
             dynamo.accumulated_recompile_limit = max(dynamo.accumulated_recompile_limit, COMPILED_SHAPES)
             self.loss = torch.compile(self._loss, dynamic=False)
+
+    def state_dicts(self) -> dict[str, dict[str, torch.Tensor]]:
+        """What a checkpoint holds: model and scaler statistics, each with a leading member dim."""
+        return {"model": self.model.state_dict(), "obs_scaler": self.obs_scaler.state_dict(),
+                "value_scaler": self.value_scaler.state_dict()}
+
+    def load_state_dicts(self, state: dict[str, dict[str, torch.Tensor]]) -> None:
+        """Inverse of :meth:`state_dicts`."""
+        self.model.load_state_dict(state["model"])
+        self.obs_scaler.load_state_dict(state["obs_scaler"])
+        self.value_scaler.load_state_dict(state["value_scaler"])
 
     # -- acting -----------------------------------------------------------
     def policy(self, obs: torch.Tensor, state: torch.Tensor):
@@ -270,8 +358,9 @@ class PPO:
         cfg = self.cfg
         means, preds = [], []
         for step in range(obs.shape[0]):
-            mean, value, state = self.model(obs[step], state)
-            if step + 1 < obs.shape[0]:
+            more = step + 1 < obs.shape[0]
+            mean, value, state = self.model(obs[step], state, need_state=more)
+            if more:
                 state = state * (~dones[step]).unsqueeze(-1).to(state.dtype)
             means.append(mean)
             preds.append(value)
@@ -327,9 +416,11 @@ class PPO:
         return total.mean(1)
 
 
-def train(agent: PPO, env, on_update: Callable[[int, dict], None] | None = None) -> dict[str, list]:
+def train(agent: PPO, env, on_update: Callable[[int, dict], None] | None = None,
+          best: BestCheckpoint | None = None) -> dict[str, list]:
     """Train for ``cfg.updates`` updates. Returns the curve: per-update lists of
-    per-member values, each entry a list of length K."""
+    per-member values, each entry a list of length K. ``best``, if given,
+    follows skrl's best-checkpoint rule over the run."""
     cfg = agent.cfg
     obs = env.reset()
     state = agent.model.initial_state(env.envs, agent.device)
@@ -343,6 +434,9 @@ def train(agent: PPO, env, on_update: Callable[[int, dict], None] | None = None)
         roll, obs, state = agent.collect(env, obs, state, tracker)
         metrics = agent.update(roll, obs, state)
         ep_ret, ep_len = tracker.flush()
+        finished = tracker.take_finished()
+        if best is not None:
+            best.observe(*finished, update=u + 1, snapshot=agent.state_dicts)
         metrics.update(episode_return=ep_ret, episode_length=ep_len)
         dt = time.perf_counter() - t0
         row = {key: v.tolist() for key, v in metrics.items()}

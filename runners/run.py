@@ -14,7 +14,7 @@ import torch
 
 from .envs.base import member_generators
 from .networks import build_model
-from .ppo import PPO, train
+from .ppo import PPO, BestCheckpoint, train
 from .spec import RunSpec
 from .tasks import make_env
 
@@ -43,44 +43,69 @@ def run_group(spec: RunSpec | dict, on_update: Callable[[int, dict], None] | Non
                         net_gens, spec.snn, spec.popsan).to(device)
     agent = PPO(model, cfg, env.obs_dim, device, member_generators(spec.seeds, device, salt=3))
 
+    k = len(spec.seeds)
+    best = BestCheckpoint(k, cfg.checkpoint_interval, cfg.write_interval) if cfg.checkpoint_interval > 0 else None
+
     t0 = time.perf_counter()
-    curve = train(agent, env, on_update)
+    curve = train(agent, env, on_update, best)
     _sync(device)
     train_seconds = time.perf_counter() - t0
 
-    eval_returns = [math.nan] * len(spec.seeds)
-    eval_seconds = 0.0
+    eval_returns = [math.nan] * k
+    best_returns = [math.nan] * k
+    eval_seconds = best_seconds = 0.0
+    final = {part: {key: v.detach().clone() for key, v in sd.items()} for part, sd in agent.state_dicts().items()}
     if cfg.eval:
-        eval_env = make_env(spec.task, [s + EVAL_SEED_OFFSET for s in spec.seeds], cfg.eval_envs or cfg.envs,
-                            device, **spec.task_options)
         t0 = time.perf_counter()
-        eval_returns = agent.evaluate(eval_env).tolist()
-        _sync(device)
+        eval_returns = _evaluate(agent, spec, device)
         eval_seconds = time.perf_counter() - t0
+        if best is not None and best.state is not None:
+            # Same evaluation envs and initial states as the final policy's.
+            t0 = time.perf_counter()
+            agent.load_state_dicts(best.state)
+            best_returns = _evaluate(agent, spec, device)
+            agent.load_state_dicts(final)
+            best_seconds = time.perf_counter() - t0
 
     if spec.checkpoint:
-        torch.save({"spec": spec.to_dict(), "model": model.state_dict(),
-                    "obs_scaler": agent.obs_scaler.state_dict(),
-                    "value_scaler": agent.value_scaler.state_dict()}, spec.checkpoint)
+        torch.save({"spec": spec.to_dict(), **final,
+                    "best": best.state if best is not None else None}, spec.checkpoint)
 
     n_params = model.n_params()
     records = []
-    for k, seed in enumerate(spec.seeds):
-        ok = bool(agent.active[k])
+    for m, seed in enumerate(spec.seeds):
+        ok = bool(agent.active[m])
+        has_best = best is not None and best.update[m] is not None
         records.append({
             "seed": seed,
             "status": "ok" if ok else "diverged",
-            "reason": None if ok else agent.reasons[k],
-            "eval_return": _finite_or_none(eval_returns[k]) if ok else None,
+            "reason": None if ok else agent.reasons[m],
+            "eval_return": _finite_or_none(eval_returns[m]) if ok else None,
+            # skrl's best_agent: a run that diverged after its best checkpoint still has one.
+            "eval_return_best": _finite_or_none(best_returns[m]) if has_best else None,
             "eval_loss": None,
             "train_seconds": train_seconds,
             "eval_seconds": eval_seconds,
             "n_params": n_params,
             "device": str(device),
-            "metrics": {"members": len(spec.seeds), "updates_done": len(curve["update"])},
-            "curve": {key: [row[k] for row in rows] for key, rows in curve.items()},
+            "metrics": {"members": k, "updates_done": len(curve["update"]),
+                        "best_update": best.update[m] if has_best else None,
+                        "best_score": float(best.score[m]) if has_best else None,
+                        "eval_best_seconds": best_seconds},
+            "curve": {key: [row[m] for row in rows] for key, rows in curve.items()},
         })
     return records
+
+
+def _evaluate(agent: PPO, spec: RunSpec, device: torch.device) -> list[float]:
+    """Mean evaluation return per member of the agent's current policy, on a
+    fresh set of evaluation envs (the same initial states on every call)."""
+    cfg = spec.ppo
+    env = make_env(spec.task, [s + EVAL_SEED_OFFSET for s in spec.seeds], cfg.eval_envs or cfg.envs,
+                   device, **spec.task_options)
+    returns = agent.evaluate(env).tolist()
+    _sync(device)
+    return returns
 
 
 def _finite_or_none(x: float) -> float | None:

@@ -58,3 +58,9 @@ class RunningScaler:
 
     def state_dict(self) -> dict:
         return {"mean": self.mean, "var": self.var, "count": self.count}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore statistics saved by :meth:`state_dict` (copied, on this scaler's device)."""
+        for key in ("mean", "var", "count"):
+            setattr(self, key, state[key].to(device=self.mean.device, dtype=torch.float64).clone())
+        self._applied.clear()

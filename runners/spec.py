@@ -63,7 +63,17 @@ class PPOConfig:
     eval_envs: int = 0
     """Evaluation environments per member; 0 means the same as ``envs``."""
     eval: bool = True
-    """Run the deterministic evaluation phase after training."""
+    """Run the deterministic evaluation phase after training (the final policy,
+    and the best checkpoint's if ``checkpoint_interval`` > 0)."""
+    checkpoint_interval: int = 80
+    """skrl's ``experiment.checkpoint_interval``, in environment steps (>= 0, a
+    multiple of ``rollouts``): how often the best-checkpoint rule
+    (``ppo.BestCheckpoint``) scores the policy; 0 = no best checkpoint. skrl's
+    Isaac Gym Cartpole example: 80 (every 5 updates)."""
+    write_interval: int = 16
+    """skrl's ``experiment.write_interval``, in environment steps (>= 1): the
+    window of the training-return series that a checkpoint's score averages.
+    skrl's Cartpole example: 16."""
     chunk_samples: int = 0
     """Most samples (over all members) in one forward/backward; larger
     minibatches accumulate gradients over chunks (the same gradient, a
@@ -95,6 +105,12 @@ class SNNConfig:
     """hard: v -> 0 after a spike (paper); soft: subtract the threshold (Eq. 10)."""
     ticks: int = 1
     """Network ticks per environment step (>= 1)."""
+    fused: bool = True
+    """Run a spiking tick whose previous membrane carries no gradient (every
+    rollout step; updates with ppo.bptt 1) as two fused kernels
+    (runners/lif_kernel.py): the same values and gradients bit for bit on the
+    CPU, ~2x faster SNN updates there. Falls back to plain operations where
+    torch.compile has no working compiler."""
 
 
 @dataclass

@@ -360,6 +360,7 @@ def run_tracking(spec: RunSpec, on_update: Callable[[int, dict], None] | None = 
             "status": "ok" if ok else "diverged",
             "reason": None if ok else reasons[m],
             "eval_return": None,
+            "eval_return_best": None,
             "eval_loss": _finite_or_none(final_val[m]) if ok else None,
             "train_seconds": train_seconds,
             "eval_seconds": eval_seconds,

@@ -27,6 +27,7 @@ from runners.spec import RESETS, SURROGATES, PopSANConfig, PPOConfig, SNNConfig
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 """The YAML tree (conf/config.yaml and its groups)."""
 
+GRID_ORDERS = ("rounds", "longest")
 GROUPS = ("task", "ppo", "snn", "popsan", "grid", "executor", "search", "experiment")
 """Config groups: a directory of conf/ each; `GROUP=OPTION` picks a file."""
 
@@ -60,6 +61,11 @@ class GridConfig:
     """Network types, e.g. [ann, snn] (RL) or [sg, lsg] (tracking)."""
     topologies: list[list[int]] = field(default_factory=lambda: [[64]])
     """Hidden-layer widths per topology, e.g. [[64], [64, 64]]; each width >= 1."""
+    order: str = "rounds"
+    """Dispatch order. rounds: every cell's seed 0 (longest job first), then
+    every cell's seed 1, ...: a sweep stopped after N rounds is a balanced
+    N-seed study. longest: longest job first over the whole grid (the
+    shortest tail when the sweep is sure to finish)."""
 
 
 @dataclass
@@ -248,6 +254,13 @@ def validate(c: SweepConfig) -> None:
     for key in ("envs", "rollouts", "updates", "learning_epochs", "mini_batches", "bptt"):
         _at_least(f"ppo.{key}", getattr(c.ppo, key), 1)
     _at_least("ppo.eval_envs", c.ppo.eval_envs, 0)
+    _at_least("ppo.write_interval", c.ppo.write_interval, 1)
+    _at_least("ppo.checkpoint_interval", c.ppo.checkpoint_interval, 0)
+    if c.ppo.checkpoint_interval % c.ppo.rollouts:
+        raise ConfigError(f"ppo.checkpoint_interval: {c.ppo.checkpoint_interval} env steps; allowed: 0 or a "
+                          f"multiple of ppo.rollouts={c.ppo.rollouts} (checkpoints fall right after an update)")
+    if c.grid.order not in GRID_ORDERS:
+        _bad("grid.order", repr(c.grid.order), GRID_ORDERS)
     if c.snn.surrogate not in SURROGATES:
         _bad("snn.surrogate", repr(c.snn.surrogate), SURROGATES)
     if c.snn.reset not in RESETS:

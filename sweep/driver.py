@@ -420,7 +420,7 @@ def _print_plan(cfg: SweepConfig, runs, jobs: list[Job], finished: set[str], led
         print(f"ledger {ledger_path}: new")
     print(f"executor {place.describe(cfg.executor.name)}; max_attempts {cfg.max_attempts}")
     if jobs:
-        print("first jobs (longest first):")
+        print(f"first jobs (dispatch order: {cfg.grid.order}):")
         for job in jobs[:5]:
             print(f"  {job.job_id}  seeds {job.seeds}")
         if len(jobs) > 5:

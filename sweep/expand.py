@@ -99,8 +99,11 @@ def grid_runs(cfg: SweepConfig) -> list[Run]:
 
 
 def expand(cfg: SweepConfig, finished: set[str] = frozenset()) -> list[Job]:
-    """The jobs still to run, longest first (which shortens the sweep's tail).
+    """The jobs still to run, in dispatch order (``grid.order``).
 
+    rounds (default): by seed round (a job's lowest seed // K), longest first
+    within a round, so that a sweep stopped at any time holds complete rounds
+    but the last; longest: longest first over the whole grid (the shortest tail).
     finished: run ids that already have a result; they are left out, and the
     remaining seeds of each (net, topology) are chunked K at a time.
     """
@@ -113,7 +116,10 @@ def expand(cfg: SweepConfig, finished: set[str] = frozenset()) -> list[Job]:
             for i in range(0, len(todo), k):
                 seeds = todo[i:i + k]
                 jobs.append(Job(cfg.task.name, net, topo, seeds, job_spec(cfg, net, topo, seeds)))
-    order = sorted(range(len(jobs)), key=lambda i: (-jobs[i].cost, i))
+    if cfg.grid.order == "rounds":
+        order = sorted(range(len(jobs)), key=lambda i: (min(jobs[i].seeds) // k, -jobs[i].cost, i))
+    else:
+        order = sorted(range(len(jobs)), key=lambda i: (-jobs[i].cost, i))
     return [jobs[i] for i in order]
 
 

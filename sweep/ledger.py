@@ -27,7 +27,7 @@ from sweep.expand import Job, Run
 
 FILENAME = "ledger.sqlite"
 
-RESULT_KEYS = ("seed", "status", "reason", "eval_return", "eval_loss", "train_seconds",
+RESULT_KEYS = ("seed", "status", "reason", "eval_return", "eval_return_best", "eval_loss", "train_seconds",
                "eval_seconds", "n_params", "device", "metrics", "curve")
 """Exactly the keys of one result record of ``runners.run_group`` (docs/ledger.md)."""
 
@@ -55,7 +55,8 @@ CREATE TABLE IF NOT EXISTS runs (
     layers INTEGER, width INTEGER, seed INTEGER,
     status TEXT NOT NULL DEFAULT 'pending', reason TEXT,
     eval_return REAL, eval_loss REAL, train_seconds REAL, eval_seconds REAL,
-    n_params INTEGER, device TEXT, metrics TEXT, curve TEXT, finished_at REAL
+    n_params INTEGER, device TEXT, metrics TEXT, curve TEXT, finished_at REAL,
+    eval_return_best REAL
 );
 CREATE INDEX IF NOT EXISTS runs_cell ON runs (task, net, topology);
 CREATE INDEX IF NOT EXISTS runs_job ON runs (job_id);
@@ -80,7 +81,14 @@ class Ledger:
             self.con.execute(f"PRAGMA journal_mode={journal.upper()}")
             self.con.execute(f"PRAGMA synchronous={sync}")
             self.con.executescript(SCHEMA)
+            self._migrate()
             self.con.commit()
+
+    def _migrate(self) -> None:
+        """Columns added to the documented schema since a ledger was created."""
+        have = {row[1] for row in self.con.execute("PRAGMA table_info(runs)")}
+        if "eval_return_best" not in have:
+            self.con.execute("ALTER TABLE runs ADD COLUMN eval_return_best REAL")
 
     def close(self) -> None:
         self.con.close()
@@ -161,13 +169,13 @@ class Ledger:
         for run in job.runs:
             r = by_seed[run.seed]
             rows.append((r["status"], _text(r.get("reason")), _real(r.get("eval_return")),
-                         _real(r.get("eval_loss")), _real(r.get("train_seconds")),
+                         _real(r.get("eval_return_best")), _real(r.get("eval_loss")), _real(r.get("train_seconds")),
                          _real(r.get("eval_seconds")), _int(r.get("n_params")),
                          _text(r.get("device")), json.dumps(r.get("metrics") or {}, default=_jsonable),
-                         json.dumps(r.get("curve") or {}, default=_jsonable), now, job.job_id,
+                         compact_curve(r.get("curve") or {}), now, job.job_id,
                          run.run_id))
         self.con.executemany(
-            "UPDATE runs SET status = ?, reason = ?, eval_return = ?, eval_loss = ?, "
+            "UPDATE runs SET status = ?, reason = ?, eval_return = ?, eval_return_best = ?, eval_loss = ?, "
             "train_seconds = ?, eval_seconds = ?, n_params = ?, device = ?, metrics = ?, "
             "curve = ?, finished_at = ?, job_id = ? WHERE run_id = ?", rows)
         self.con.execute(
@@ -234,6 +242,26 @@ def check_results(job: Job, results: Any) -> None:
             raise ValueError(f"result keys differ from docs/ledger.md: extra {extra}, missing {missing}")
         if r["status"] not in FINISHED:
             raise ValueError(f"result status {r['status']!r}; allowed: {', '.join(FINISHED)}")
+
+
+CURVE_DIGITS = 6
+"""Significant digits a stored learning curve keeps: enough for any plot or
+statistic of it, and half the bytes of full doubles (a 1200-run grid's
+ledger is committed, snapshot after snapshot)."""
+
+
+def compact_curve(curve: dict[str, list]) -> str:
+    """A curve as compact, valid JSON: numbers to :data:`CURVE_DIGITS`
+    significant digits, non-finite values as null."""
+    def num(v):
+        if v is None or isinstance(v, (bool, int)):
+            return v
+        v = float(v)
+        return float(f"{v:.{CURVE_DIGITS}g}") if math.isfinite(v) else None
+
+    plain = json.loads(json.dumps(curve, default=_jsonable))
+    return json.dumps({k: [num(v) for v in vals] if isinstance(vals, list) else vals for k, vals in plain.items()},
+                      separators=(",", ":"), allow_nan=False)
 
 
 def _real(v) -> float | None:

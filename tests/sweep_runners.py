@@ -69,6 +69,6 @@ def _selected(spec) -> bool:
 
 def _record(spec, seed: int, status: str) -> dict:
     return {"seed": seed, "status": status, "reason": "non-finite loss" if status == "diverged" else None,
-            "eval_return": 100.0 + seed, "eval_loss": None, "train_seconds": 0.01,
+            "eval_return": 100.0 + seed, "eval_return_best": None, "eval_loss": None, "train_seconds": 0.01,
             "eval_seconds": 0.001, "n_params": 10 * sum(spec.topology), "device": spec.device,
             "metrics": {"threads": spec.threads}, "curve": {"update": [1], "episode_return": [1.0]}}

@@ -33,7 +33,7 @@ def test_stacked_group_equals_single_runs(net):
 def test_record_shape_and_param_count():
     rec = run_group({"task": "cartpole", "net": "snn", "topology": [8], "seeds": [0],
                      "ppo": dict(TINY, updates=1)})[0]
-    assert set(rec) == {"seed", "status", "reason", "eval_return", "eval_loss", "train_seconds",
+    assert set(rec) == {"seed", "status", "reason", "eval_return", "eval_return_best", "eval_loss", "train_seconds",
                         "eval_seconds", "n_params", "device", "metrics", "curve"}
     # trunk 4*8+8, actor 8*1+1, critic 8*1+1, log-std 1
     assert rec["n_params"] == 40 + 9 + 9 + 1

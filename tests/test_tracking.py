@@ -16,7 +16,7 @@ from runners.tracking import (TrackingOptions, TrackingSNN, build_tracking_model
 
 torch.set_num_threads(1)
 
-RECORD_KEYS = {"seed", "status", "reason", "eval_return", "eval_loss", "train_seconds", "eval_seconds",
+RECORD_KEYS = {"seed", "status", "reason", "eval_return", "eval_return_best", "eval_loss", "train_seconds", "eval_seconds",
                "n_params", "device", "metrics", "curve"}
 TINY = {"train_signals": 32, "val_signals": 16, "samples": 60, "batch_size": 8, "epochs": 3}
 

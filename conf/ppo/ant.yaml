@@ -16,3 +16,5 @@ entropy_scale: 0.0        # Table 1: entropy loss scale 0
 value_loss_scale: 1.0     # Table 1: value loss scale 1
 reward_scale: 0.01        # SPEC §3 table (skrl example rewards_shaper)
 scaler_clip: 5.0          # SPEC §3 table (skrl RunningStandardScaler)
+checkpoint_interval: 400  # skrl Isaac Gym Ant example: every 25 updates (best-checkpoint rule, runners/ppo.py BestCheckpoint)
+write_interval: 40       # skrl Ant example (the window a checkpoint's score averages)

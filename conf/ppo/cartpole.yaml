@@ -16,3 +16,5 @@ entropy_scale: 0.0        # Table 1: entropy loss scale 0
 value_loss_scale: 2.0     # Table 1: value loss scale 2
 reward_scale: 0.1         # SPEC §3 table (skrl example rewards_shaper)
 scaler_clip: 5.0          # SPEC §3 table (skrl RunningStandardScaler)
+checkpoint_interval: 80  # skrl Isaac Gym Cartpole example: every 5 updates (best-checkpoint rule, runners/ppo.py BestCheckpoint)
+write_interval: 16       # skrl Cartpole example (the window a checkpoint's score averages)

@@ -1,0 +1,68 @@
+"""A consistent, compact copy of a live sweep's ledger, for committing.
+
+A grid that outlives a working session keeps its live ledger outside the
+repository and is snapshotted into ``results/NAME/`` every so often:
+
+    python -m sweep.snapshot /work/grid_results/cartpole_grid results/cartpole_grid
+
+The copy is taken with SQLite's online backup API (a consistent state even
+while the driver commits; never a copy of the file and its WAL), switched to
+a rollback journal so that it is one self-contained file, vacuumed, and moved
+into place atomically. Restoring is the same command the other way round,
+into a folder where no sweep runs; then rerun the sweep's command to resume.
+"""
+from __future__ import annotations
+
+import os
+import sqlite3
+import sys
+from pathlib import Path
+from urllib.parse import quote
+
+from sweep.ledger import FILENAME
+
+
+def _ledger_path(p: Path) -> Path:
+    return p / FILENAME if p.is_dir() or not p.suffix else p
+
+
+def snapshot(src: Path, dst: Path) -> Path:
+    """Copy the ledger at ``src`` (a sweep folder or the file) to ``dst`` (the same). Returns the file written."""
+    src, dst = _ledger_path(Path(src)), _ledger_path(Path(dst))
+    if not src.is_file():
+        raise FileNotFoundError(f"no ledger at {src}")
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    tmp = dst.with_name(dst.name + ".partial")
+    tmp.unlink(missing_ok=True)
+    source = sqlite3.connect(f"file:{quote(str(src.resolve()))}?mode=ro", uri=True, timeout=60.0)
+    target = sqlite3.connect(tmp)
+    try:
+        source.backup(target)
+        target.execute("PRAGMA journal_mode=DELETE")
+        target.execute("VACUUM")
+        target.commit()
+    finally:
+        target.close()
+        source.close()
+    os.replace(tmp, dst)
+    return dst
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) != 2 or argv[0] in ("-h", "--help"):
+        print("usage: python -m sweep.snapshot SRC DST   (each a sweep folder or a ledger.sqlite)", file=sys.stderr)
+        return 2
+    try:
+        out = snapshot(Path(argv[0]), Path(argv[1]))
+    except (OSError, sqlite3.Error) as e:
+        print(f"snapshot: {e}", file=sys.stderr)
+        return 2
+    con = sqlite3.connect(f"file:{quote(str(out.resolve()))}?mode=ro", uri=True)
+    counts = dict(con.execute("SELECT status, COUNT(*) FROM runs GROUP BY status").fetchall())
+    con.close()
+    print(f"{out}: {out.stat().st_size / 1e6:.2f} MB, runs {counts}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
