@@ -279,9 +279,15 @@ class PPO:
             returns, adv = compute_gae(roll.rewards, roll.dones, roll.values, last_values,
                                        cfg.discount, cfg.gae_lambda)
             adv = normalize_per_member(adv)
-            # skrl order: the value scaler absorbs the values, then the returns.
-            values_n = self._scale_values(roll.values)
-            returns_n = self._scale_values(returns)
+            if cfg.value_scaler_update == "values_and_returns":
+                # skrl order: the value scaler absorbs the values, then the returns.
+                values_n = self._scale_values(roll.values)
+                returns_n = self._scale_values(returns)
+            else:
+                # The targets' statistics only: the critic's own predictions never
+                # move the scale they are read back through.
+                returns_n = self._scale_values(returns)
+                values_n = self._scale_values(roll.values, update=False)
 
         obs = self._sequences(roll.obs)             # [L, K, B, obs]
         state0 = self._sequences(roll.state)[0]     # [K, B, S]
@@ -346,10 +352,11 @@ class PPO:
         """[L, K, B, obs_dim] raw -> scaled with the current statistics."""
         return self.obs_scaler.normalize(obs.transpose(0, 1)).transpose(0, 1)
 
-    def _scale_values(self, v: torch.Tensor) -> torch.Tensor:
-        """[T, K, N] denormalised -> normalised, after the scaler absorbs them."""
-        per_member = v.permute(1, 0, 2).reshape(v.shape[1], -1, 1)   # [K, T*N, 1]
-        self.value_scaler.update(per_member)
+    def _scale_values(self, v: torch.Tensor, update: bool = True) -> torch.Tensor:
+        """[T, K, N] denormalised -> normalised, after the scaler absorbs them (if ``update``)."""
+        if update:
+            per_member = v.permute(1, 0, 2).reshape(v.shape[1], -1, 1)   # [K, T*N, 1]
+            self.value_scaler.update(per_member)
         return self.value_scaler.normalize(v.permute(1, 0, 2).unsqueeze(-1)).squeeze(-1).permute(1, 0, 2)
 
     def _loss(self, obs, state, dones, acts, old_logp, values_n, returns_n, adv) -> dict[str, torch.Tensor]:

@@ -16,6 +16,7 @@ from typing import Any
 NETS = ("ann", "snn", "popsan")
 SURROGATES = ("rectangular", "polynomial", "sigmoid", "gaussian")
 RESETS = ("hard", "soft")
+VALUE_SCALER_UPDATES = ("values_and_returns", "returns")
 
 
 @dataclass
@@ -58,6 +59,12 @@ class PPOConfig:
     """Rewards are multiplied by this before GAE (skrl's rewards_shaper)."""
     scaler_clip: float = 5.0
     """Clip of the running standard scalers (observations and values)."""
+    value_scaler_update: str = "values_and_returns"
+    """What the value scaler's running statistics absorb at each update.
+    values_and_returns (skrl 1.4): the rollout's predicted values, then the
+    bootstrapped returns. returns: the returns only, so the critic's own
+    predictions never feed the scale they are denormalised with (in most
+    collapsed Cartpole runs that scale had run away to 1e3-5e7)."""
     bptt: int = 1
     """Sequence length L for recurrent state at update time; divides rollouts."""
     eval_envs: int = 0

@@ -22,7 +22,7 @@ from typing import Any
 
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from runners.spec import RESETS, SURROGATES, PopSANConfig, PPOConfig, SNNConfig
+from runners.spec import RESETS, SURROGATES, VALUE_SCALER_UPDATES, PopSANConfig, PPOConfig, SNNConfig
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 """The YAML tree (conf/config.yaml and its groups)."""
@@ -259,6 +259,8 @@ def validate(c: SweepConfig) -> None:
     if c.ppo.checkpoint_interval % c.ppo.rollouts:
         raise ConfigError(f"ppo.checkpoint_interval: {c.ppo.checkpoint_interval} env steps; allowed: 0 or a "
                           f"multiple of ppo.rollouts={c.ppo.rollouts} (checkpoints fall right after an update)")
+    if c.ppo.value_scaler_update not in VALUE_SCALER_UPDATES:
+        _bad("ppo.value_scaler_update", repr(c.ppo.value_scaler_update), VALUE_SCALER_UPDATES)
     if c.grid.order not in GRID_ORDERS:
         _bad("grid.order", repr(c.grid.order), GRID_ORDERS)
     if c.snn.surrogate not in SURROGATES:

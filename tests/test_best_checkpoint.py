@@ -4,6 +4,7 @@ evaluation of the modules kept at that checkpoint."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from runners import PPOConfig, RunSpec, run_group
@@ -72,3 +73,31 @@ def test_run_records_the_best_checkpoints_evaluation():
     none = run_group(RunSpec(task="cartpole", net="ann", topology=[8], seeds=[0],
                              ppo=PPOConfig(envs=16, rollouts=8, updates=2, learning_epochs=1, checkpoint_interval=0)))
     assert none[0]["eval_return_best"] is None and none[0]["metrics"]["best_update"] is None
+
+
+def test_value_scaler_can_absorb_the_returns_only():
+    """ppo.value_scaler_update=returns: after one update the value scaler's
+    statistics are those of the bootstrapped returns alone (count 1 + T*N)."""
+    from runners.envs.base import member_generators
+    from runners.networks import build_model
+    from runners.ppo import PPO, EpisodeTracker, compute_gae
+    from runners.tasks import make_env
+
+    stats = {}
+    for rule in ("values_and_returns", "returns"):
+        cfg = PPOConfig(envs=8, rollouts=4, learning_epochs=1, value_scaler_update=rule)
+        env = make_env("cartpole", [0], cfg.envs, "cpu")
+        model = build_model("ann", 1, env.obs_dim, env.act_dim, [8], member_generators([0], "cpu", salt=2))
+        agent = PPO(model, cfg, env.obs_dim, "cpu", member_generators([0], "cpu", salt=3))
+        tracker = EpisodeTracker(torch.zeros(1, 8), torch.zeros(1, 8))
+        obs = env.reset()
+        roll, obs, state = agent.collect(env, obs, model.initial_state(8, "cpu"), tracker)
+        with torch.no_grad():
+            _, last, _ = agent.policy(obs, state)
+        returns, _ = compute_gae(roll.rewards, roll.dones, roll.values, last, cfg.discount, cfg.gae_lambda)
+        agent.update(roll, obs, state)
+        stats[rule] = (agent.value_scaler.count.item(), agent.value_scaler.mean.item(), returns)
+    count, mean, returns = stats["returns"]
+    assert count == 1 + returns.numel()
+    assert mean == pytest.approx(returns.double().sum().item() / count, rel=1e-6)  # prior mean 0, weight 1
+    assert stats["values_and_returns"][0] == 1 + 2 * returns.numel()
