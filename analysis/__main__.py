@@ -19,9 +19,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="sweep folder or ledger.sqlite (several are combined)")
     parser.add_argument("--out", type=Path, default=None, metavar="DIR",
                         help="output folder (default: the first PATH's folder)")
+    parser.add_argument("--all-runs", action="store_true",
+                        help="in an unfinished sweep, use every finished run, not only the complete seed rounds")
     args = parser.parse_args(argv)
     try:
-        path = write_report(args.paths if len(args.paths) > 1 else args.paths[0], args.out)
+        path = write_report(args.paths if len(args.paths) > 1 else args.paths[0], args.out, args.all_runs)
     except FileNotFoundError as e:
         print(f"python -m analysis: {e}", file=sys.stderr)
         return 2

@@ -42,8 +42,8 @@ bias this leaves (the surviving seeds look better) stays visible."""
 
 RUN_COLUMNS = (
     "sweep", "run_id", "job_id", "task", "net", "topology", "arch", "layers",
-    "width", "n_params", "seed", "status", "reason", "eval_return", "eval_loss",
-    "score", "train_seconds", "eval_seconds", "device", "job_status",
+    "width", "n_params", "seed", "status", "reason", "eval_return", "eval_return_best",
+    "eval_loss", "score", "score_best", "train_seconds", "eval_seconds", "device", "job_status",
     "job_error", "finished_at",
 )
 
@@ -178,11 +178,11 @@ def _tidy_runs(raw: pd.DataFrame, jobs: pd.DataFrame, sweep: str) -> pd.DataFram
         runs["layers"] = runs["topology"].map(len)
     if "width" not in runs or runs["width"].isna().any():
         runs["width"] = runs["topology"].map(lambda t: t[0] if t else 0)
-    for col in ("reason", "device", "eval_return", "eval_loss", "train_seconds",
+    for col in ("reason", "device", "eval_return", "eval_return_best", "eval_loss", "train_seconds",
                 "eval_seconds", "n_params", "finished_at", "job_id"):
         if col not in runs:
             runs[col] = None
-    for col in ("eval_return", "eval_loss", "train_seconds", "eval_seconds",
+    for col in ("eval_return", "eval_return_best", "eval_loss", "train_seconds", "eval_seconds",
                 "n_params", "finished_at"):
         runs[col] = pd.to_numeric(runs[col], errors="coerce").astype(float)
     runs["layers"] = runs["layers"].astype(int)
@@ -190,6 +190,8 @@ def _tidy_runs(raw: pd.DataFrame, jobs: pd.DataFrame, sweep: str) -> pd.DataFram
     runs["seed"] = pd.to_numeric(runs["seed"], errors="coerce").astype("Int64")
     loss = runs["task"].isin(LOSS_TASKS)
     runs["score"] = np.where(loss, runs["eval_loss"], runs["eval_return"])
+    # The best checkpoint's evaluation (skrl's best_agent); tracking has one evaluation.
+    runs["score_best"] = np.where(loss, runs["eval_loss"], runs["eval_return_best"])
     if not jobs.empty and "job_id" in jobs:
         j = jobs.set_index("job_id")
         runs["job_status"] = runs["job_id"].map(j["status"]) if "status" in j else None
@@ -268,6 +270,39 @@ def load(sources: Path | str | Sequence[Path | str]) -> Sweep:
 def load_runs(sources: Path | str | Sequence[Path | str]) -> pd.DataFrame:
     """The tidy run table of :func:`load` alone."""
     return load(sources).runs
+
+
+EVALUATIONS = {"final": "score", "best": "score_best"}
+"""Which policy a run is judged by: the final one (``eval_return``) or its
+best checkpoint under skrl's rule (``eval_return_best``)."""
+
+
+def with_evaluation(runs: pd.DataFrame, evaluation: str) -> pd.DataFrame:
+    """``runs`` with ``score`` taken from the ``evaluation`` of :data:`EVALUATIONS`."""
+    return runs if evaluation == "final" else runs.assign(score=runs[EVALUATIONS[evaluation]])
+
+
+def complete_seed_rounds(runs: pd.DataFrame) -> int:
+    """How many seed rounds are complete: the largest N such that every
+    (task, net, topology) cell of the grid has a result (ok or diverged) for
+    each of the seeds 0..N-1. A sweep dispatched in seed rounds and stopped
+    anywhere holds N complete rounds and part of round N+1."""
+    if runs.empty:
+        return 0
+    done = runs["status"].isin(SCORED_STATUSES)
+    rounds = []
+    for _, cell in runs.groupby(["sweep", "task", "net", "arch"]):
+        seeds = set(cell.loc[done.loc[cell.index], "seed"].dropna().astype(int))
+        n = 0
+        while n in seeds:
+            n += 1
+        rounds.append(n)
+    return min(rounds)
+
+
+def first_rounds(runs: pd.DataFrame, n: int) -> pd.DataFrame:
+    """The runs of seeds 0..n-1: a balanced n-seed study."""
+    return runs[runs["seed"].astype(float) < n]
 
 
 def scored(runs: pd.DataFrame) -> pd.DataFrame:

@@ -14,6 +14,7 @@ gives a report that says so.
 from __future__ import annotations
 
 import base64
+import dataclasses
 import datetime as dt
 import html
 import json
@@ -27,7 +28,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from analysis import figures, search, stats, tables
-from analysis.load import Sweep, load, nets_in, scored, tasks_in
+from analysis.load import (Sweep, complete_seed_rounds, first_rounds, load, nets_in, scored, tasks_in,
+                           with_evaluation)
 
 PNG_DPI = 110
 
@@ -141,6 +143,26 @@ def _overview(b: _Builder, sweep: Sweep):
         b.table(tables.status_table(runs), "run_status", "Runs by status", digits=0)
 
 
+def _seed_rounds(sweep: Sweep, all_runs: bool) -> tuple[str, int | None]:
+    """(what the report says about seed rounds, the rounds to keep or None for all runs)."""
+    runs = sweep.runs
+    if runs.empty:
+        return "No runs yet.", None
+    n = complete_seed_rounds(runs)
+    finished = runs["status"].isin(("ok", "diverged", "failed", "pruned"))
+    seeds = int(runs["seed"].max()) + 1 if runs["seed"].notna().any() else 0
+    if finished.all() or all_runs or n == 0:
+        extra = "" if finished.all() else (" (an unfinished sweep; every finished run is used"
+                                            + (": no seed round is complete yet)" if n == 0 else ")"))
+        return f"**{n} complete seed round{'s' if n != 1 else ''}** of {seeds}{extra}.", None
+    later = int((finished & (runs["seed"].astype(float) >= n)).sum())
+    return (f"**{n} complete seed round{'s' if n != 1 else ''}** of {seeds}: every statistic, figure "
+            f"and table below uses seeds 0..{n - 1} of every cell (a balanced {n}-seed study); "
+            f"{later} finished run{'s' if later != 1 else ''} of later rounds "
+            f"{'are' if later != 1 else 'is'} left out (`python -m analysis PATH --all-runs` "
+            "uses them too).", n)
+
+
 def _provenance(b: _Builder, sweep: Sweep):
     b.heading("Provenance")
     for name, meta in sweep.meta.items():
@@ -184,54 +206,75 @@ def _ref(task: str, item: str) -> str:
     return f" (paper {ref})" if ref else ""
 
 
-def _task_section(b: _Builder, sweep: Sweep, task: str):
+def has_best_evaluation(sweep: Sweep, task: str) -> bool:
+    """Whether the task's runs carry a best-checkpoint evaluation (RL tasks since it was added)."""
     runs = sweep.runs[sweep.runs["task"] == task]
+    return task != "tracking" and bool(runs["eval_return_best"].notna().any())
+
+
+def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final"):
+    """The figures, tables and statistics of one task, judging each run by the
+    ``evaluation`` of its final policy or of its best checkpoint."""
+    runs = with_evaluation(sweep.runs[sweep.runs["task"] == task], evaluation)
     ok = scored(runs)
     title = figures.task_title(task)
-    b.heading(title)
+    key = task if evaluation == "final" else f"{task}_bestckpt"
+    if evaluation == "final":
+        b.heading(title)
+    else:
+        b.heading(f"{title}: best checkpoint", 2)
     if ok.empty:
         b.para(f"No scored run of {title} yet.")
         return
     nets = nets_in(ok)
-    score = "validation loss (eval_loss, lower is better)" if task == "tracking" \
-        else "evaluation return (eval_return, higher is better)"
+    if task == "tracking":
+        score = "validation loss (eval_loss, lower is better)"
+    elif evaluation == "final":
+        score = ("evaluation return of the final policy (eval_return, higher is better); the section "
+                 "after this one judges each run by its best checkpoint instead")
+    else:
+        score = ("evaluation return of each run's best checkpoint (eval_return_best): the policy "
+                 "skrl keeps as best_agent.pt, scored every ppo.checkpoint_interval steps by the "
+                 "mean training return (runners.ppo.BestCheckpoint), evaluated on the same "
+                 "environments as the final policy")
     b.para(f"Score: {score}. Networks: {', '.join(figures.net_title(n) for n in nets)}. "
            f"{len(ok)} scored runs.")
 
     b.heading("Figures", 3)
-    b.figure(figures.score_vs_architecture(runs, task), f"{task}_score_vs_architecture",
+    b.figure(figures.score_vs_architecture(runs, task), f"{key}_score_vs_architecture",
              f"{title}: median (dot) and Q1-Q3 (bar) over seeds per architecture"
              f"{_ref(task, 'arch')}.")
     if task == "tracking" and {"sg", "lsg"} & set(nets):
         b.figure(figures.tracking_loss_vs_params(runs, task,
                                                  [n for n in ("sg", "lsg") if n in nets]),
-                 f"{task}_loss_vs_params",
+                 f"{key}_loss_vs_params",
                  f"{title}: validation loss against parameters, SG vs LSG"
                  f"{_ref(task, 'params')}.")
     else:
-        b.figure(figures.score_vs_params(runs, task), f"{task}_score_vs_params",
+        b.figure(figures.score_vs_params(runs, task), f"{key}_score_vs_params",
                  f"{title}: score against parameters, colour = layers "
                  f"(1 green, 2 blue, 4 purple){_ref(task, 'params')}.")
     if {"snn", "popsan"} <= set(nets):
-        b.figure(figures.popsan_boxplots(runs, task), f"{task}_popsan_boxplots",
+        b.figure(figures.popsan_boxplots(runs, task), f"{key}_popsan_boxplots",
                  f"{title}: our SNN vs PopSAN, best topology at each depth"
                  f"{_ref(task, 'popsan')}.")
-    b.figure(figures.learning_curves(sweep.curves, runs, task), f"{task}_learning_curves",
-             f"{title}: learning curves of the best 3 topologies per net, "
-             "median and Q1-Q3 over seeds.")
+    if evaluation == "final":
+        b.figure(figures.learning_curves(sweep.curves, runs, task), f"{task}_learning_curves",
+                 f"{title}: learning curves of the best 3 topologies per net, "
+                 "median and Q1-Q3 over seeds.")
 
     b.heading("Tables", 3)
     best = tables.best_table(runs)
-    b.table(best.drop(columns=["task"]), f"{task}_best", f"{title}: best topology per net by "
+    b.table(best.drop(columns=["task"]), f"{key}_best", f"{title}: best topology per net by "
             f"median{_ref(task, 'best')}", digits={"n": 0, "layers": 0})
     if {"snn", "popsan"} <= set(nets):
-        b.table(tables.popsan_table(runs, task), f"{task}_popsan_ratio",
+        b.table(tables.popsan_table(runs, task), f"{key}_popsan_ratio",
                 f"{title}: median ratio of our SNN to PopSAN{_ref(task, 'popsan')}",
                 digits={"layers": 0})
 
     b.heading("Statistics", 3)
     summ = stats.summary(runs, reps=BOOTSTRAP_REPS, seed=SEED)
-    b.table(summ.drop(columns=["task"]), f"{task}_summary",
+    b.table(summ.drop(columns=["task"]), f"{key}_summary",
             f"{title}: per (net, topology) quartiles and IQM with 95% stratified-bootstrap CI "
             f"({BOOTSTRAP_REPS} resamples, seed {SEED})",
             digits={"layers": 0, "width": 0, "n_params": 0, "n": 0, "diverged": 0})
@@ -241,13 +284,13 @@ def _task_section(b: _Builder, sweep: Sweep, task: str):
         xt, yt = figures.net_title(x), figures.net_title(y)
         same = stats.improvement_same_topology(runs, task, x, y, BOOTSTRAP_REPS, SEED)
         if not same.empty:
-            b.table(same.drop(columns=["task"]), f"{task}_poi_{x}_{y}_topology",
+            b.table(same.drop(columns=["task"]), f"{key}_poi_{x}_{y}_topology",
                     f"{title}: P({xt} beats {yt}) at the same topology, 95% bootstrap CI",
                     digits={"n_": 0})
         matched = stats.improvement_matched_params(runs, task, x, y, reps=BOOTSTRAP_REPS,
                                                    seed=SEED)
         if not matched.empty:
-            b.table(matched.drop(columns=["task"]), f"{task}_poi_{x}_{y}_params",
+            b.table(matched.drop(columns=["task"]), f"{key}_poi_{x}_{y}_params",
                     f"{title}: P({xt} beats {yt}) at matched parameter count "
                     "(half-decade bins, all runs of a bin pooled), 95% bootstrap CI",
                     digits={"n_": 0, "bin_": 0})
@@ -255,7 +298,7 @@ def _task_section(b: _Builder, sweep: Sweep, task: str):
     if not depth.empty:
         claim = "'SNNs do best with 1 layer, ANNs with more'" if "ann" in nets \
             else "'spiking networks do best with 1 layer'"
-        b.table(depth.drop(columns=["task"]), f"{task}_depth_test",
+        b.table(depth.drop(columns=["task"]), f"{key}_depth_test",
                 f"{title}: test of {claim}",
                 digits={"strata": 0, "p": 4})
         b.para("Depth test: per net, effect = mean over strata of median(2 and 4 layers) - "
@@ -402,7 +445,7 @@ def _render_html(blocks: Sequence[Block], title: str) -> str:
 
 
 def write_report(sweep_dir: Path | str | Sequence[Path | str],
-                 out_dir: Path | str | None = None) -> Path:
+                 out_dir: Path | str | None = None, all_runs: bool = False) -> Path:
     """Write ``report.html`` and ``report.md`` for one or several sweeps.
 
     ``sweep_dir``: a sweep folder (holding ``ledger.sqlite``), a ledger file,
@@ -410,9 +453,19 @@ def write_report(sweep_dir: Path | str | Sequence[Path | str],
     writes ``figures/*.png|svg`` and ``tables/*.tex`` there, removing the
     ones an earlier report left that this one did not write. Returns the path
     of ``report.html``.
+
+    An unfinished sweep's statistics cover its complete seed rounds only
+    (seeds 0..N-1 of every cell, a balanced study), unless ``all_runs``.
+    The same ledger gives the same report, byte for byte: its date is the
+    ledger's last update.
     """
     sources = [sweep_dir] if isinstance(sweep_dir, (str, Path)) else list(sweep_dir)
     sweep = load(sources)
+    rounds_note = _seed_rounds(sweep, all_runs)
+    if rounds_note[1] is not None:
+        n = rounds_note[1]
+        sweep = dataclasses.replace(sweep, runs=first_rounds(sweep.runs, n),
+                                    curves=first_rounds(sweep.curves, n))
     if out_dir is None:
         first = Path(sources[0])
         out_dir = first if first.is_dir() else first.parent
@@ -422,11 +475,15 @@ def write_report(sweep_dir: Path | str | Sequence[Path | str],
     names = ", ".join(sweep.meta) or "sweep"
     b = _Builder(out_dir)
     b.heading(f"Sweep report: {names}", 1)
-    b.para(f"Generated {_time(dt.datetime.now(dt.timezone.utc).timestamp())} by "
-           "`python -m analysis`.")
+    updated = [m.get("updated_at") for m in sweep.meta.values() if m and m.get("updated_at")]
+    b.para(f"Generated by `python -m analysis` from the ledger as of "
+           f"{_time(max(updated)) if updated else '-'}.")
+    b.para(rounds_note[0])
     _overview(b, sweep)
     for task in tasks_in(sweep.runs):
         _task_section(b, sweep, task)
+        if has_best_evaluation(sweep, task):
+            _task_section(b, sweep, task, evaluation="best")
     trials = search.read_trials(sweep.sources)
     if not trials.empty:  # an Optuna search's ledger (analysis/search.py)
         search.section(b, trials)
