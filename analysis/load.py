@@ -40,6 +40,9 @@ for it, so in practice it is left out, and the report counts such runs per
 topology (``diverged`` column of :func:`analysis.stats.summary`) so that the
 bias this leaves (the surviving seeds look better) stays visible."""
 
+FINISHED_STATUSES = (*SCORED_STATUSES, "failed", "pruned")
+"""Run statuses that end a run: nothing more will be attempted in this sweep."""
+
 RUN_COLUMNS = (
     "sweep", "run_id", "job_id", "task", "net", "topology", "arch", "layers",
     "width", "n_params", "seed", "status", "reason", "eval_return", "eval_return_best",
@@ -284,12 +287,13 @@ def with_evaluation(runs: pd.DataFrame, evaluation: str) -> pd.DataFrame:
 
 def complete_seed_rounds(runs: pd.DataFrame) -> int:
     """How many seed rounds are complete: the largest N such that every
-    (task, net, topology) cell of the grid has a result (ok or diverged) for
-    each of the seeds 0..N-1. A sweep dispatched in seed rounds and stopped
-    anywhere holds N complete rounds and part of round N+1."""
+    (task, net, topology) cell of the grid is finished (a result, or failed
+    after its attempts) for each of the seeds 0..N-1. A sweep dispatched in
+    seed rounds and stopped anywhere holds N complete rounds and part of
+    round N+1."""
     if runs.empty:
         return 0
-    done = runs["status"].isin(SCORED_STATUSES)
+    done = runs["status"].isin(FINISHED_STATUSES)
     rounds = []
     for _, cell in runs.groupby(["sweep", "task", "net", "arch"]):
         seeds = set(cell.loc[done.loc[cell.index], "seed"].dropna().astype(int))

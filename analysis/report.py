@@ -28,7 +28,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from analysis import figures, search, stats, tables
-from analysis.load import (Sweep, complete_seed_rounds, first_rounds, load, nets_in, scored, tasks_in,
+from analysis.load import (FINISHED_STATUSES, Sweep, complete_seed_rounds, first_rounds, load, nets_in, scored, tasks_in,
                            with_evaluation)
 
 PNG_DPI = 110
@@ -149,7 +149,7 @@ def _seed_rounds(sweep: Sweep, all_runs: bool) -> tuple[str, int | None]:
     if runs.empty:
         return "No runs yet.", None
     n = complete_seed_rounds(runs)
-    finished = runs["status"].isin(("ok", "diverged", "failed", "pruned"))
+    finished = runs["status"].isin(FINISHED_STATUSES)
     seeds = int(runs["seed"].max()) + 1 if runs["seed"].notna().any() else 0
     if finished.all() or all_runs or n == 0:
         extra = "" if finished.all() else (" (an unfinished sweep; every finished run is used"
@@ -222,7 +222,8 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
     if evaluation == "final":
         b.heading(title)
     else:
-        b.heading(f"{title}: best checkpoint", 2)
+        title = f"{title} (best checkpoint)"  # in every caption of this section
+        b.heading(title, 2)
     if ok.empty:
         b.para(f"No scored run of {title} yet.")
         return
@@ -462,10 +463,11 @@ def write_report(sweep_dir: Path | str | Sequence[Path | str],
     sources = [sweep_dir] if isinstance(sweep_dir, (str, Path)) else list(sweep_dir)
     sweep = load(sources)
     rounds_note = _seed_rounds(sweep, all_runs)
+    studied = sweep  # what the task sections and the runtime table cover
     if rounds_note[1] is not None:
         n = rounds_note[1]
-        sweep = dataclasses.replace(sweep, runs=first_rounds(sweep.runs, n),
-                                    curves=first_rounds(sweep.curves, n))
+        studied = dataclasses.replace(sweep, runs=first_rounds(sweep.runs, n),
+                                      curves=first_rounds(sweep.curves, n))
     if out_dir is None:
         first = Path(sources[0])
         out_dir = first if first.is_dir() else first.parent
@@ -480,14 +482,14 @@ def write_report(sweep_dir: Path | str | Sequence[Path | str],
            f"{_time(max(updated)) if updated else '-'}.")
     b.para(rounds_note[0])
     _overview(b, sweep)
-    for task in tasks_in(sweep.runs):
-        _task_section(b, sweep, task)
-        if has_best_evaluation(sweep, task):
-            _task_section(b, sweep, task, evaluation="best")
+    for task in tasks_in(studied.runs):
+        _task_section(b, studied, task)
+        if has_best_evaluation(studied, task):
+            _task_section(b, studied, task, evaluation="best")
     trials = search.read_trials(sweep.sources)
     if not trials.empty:  # an Optuna search's ledger (analysis/search.py)
         search.section(b, trials)
-    _runtime(b, sweep)
+    _runtime(b, studied)
     _problems(b, sweep)
     _provenance(b, sweep)
     _methods(b)

@@ -124,6 +124,11 @@ def write_ledger(path: Path, runs, meta=None, job_errors=None) -> Path:
                  m.get("train_seconds"), m.get("eval_seconds"), n_params(m["topology"]),
                  "cpu", json.dumps({}), json.dumps(m["curve"]) if m.get("curve") else None,
                  1.0))
+    best = [(m["score_best"], f"{m['task']}/{m['net']}/{json.dumps(m['topology'])}/{m['seed']}")
+            for m in runs if "score_best" in m]
+    if best:  # the column added after the first ledgers (docs/ledger.md)
+        con.execute("ALTER TABLE runs ADD COLUMN eval_return_best REAL")
+        con.executemany("UPDATE runs SET eval_return_best = ? WHERE run_id = ?", best)
     con.commit()
     con.close()
     return path
