@@ -27,7 +27,7 @@ import matplotlib
 import pandas as pd
 from matplotlib.figure import Figure
 
-from analysis import figures, search, stats, tables
+from analysis import claims, figures, search, stats, tables
 from analysis.load import (FINISHED_STATUSES, Sweep, complete_seed_rounds, first_rounds, load, nets_in, scored, tasks_in,
                            with_evaluation)
 
@@ -295,6 +295,12 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
                     f"{title}: P({xt} beats {yt}) at matched parameter count "
                     "(half-decade bins, all runs of a bin pooled), 95% bootstrap CI",
                     digits={"n_": 0, "bin_": 0})
+    if task == "cartpole":
+        table = claims.claims_table(runs, reps=BOOTSTRAP_REPS)
+        if not table.empty:
+            b.table(table, f"{key}_claims", f"{title}: the paper's claims, each as a statistic with its "
+                    f"95% stratified-bootstrap interval ({BOOTSTRAP_REPS} resamples) or test, and a "
+                    "verdict (analysis/claims.py)")
     depth = stats.depth_claim_test(runs, permutations=PERMUTATIONS, seed=SEED)
     if not depth.empty:
         claim = "'SNNs do best with 1 layer, ANNs with more'" if "ann" in nets \
