@@ -170,6 +170,9 @@ def _dispatch(cfg: SweepConfig, ledger: Ledger, jobs: list[Job], sweep_dir: Path
     by_id: dict[str, Job] = {}
     tries: dict[str, int] = {}  # attempts in this invocation
     inflight: dict[str, tuple[int, float]] = {}  # job_id -> (attempt, started)
+    # The time limit counts from the runner's start where the executor reports
+    # it (local workers send "started"), else from submission.
+    clock: dict[str, float] = {}
     previous = _on_signal(signal.SIGTERM)
     # The driver enforces the time limit where it sees attempts start; Slurm
     # enforces its own (a queued job has not started when it is submitted).
@@ -193,16 +196,22 @@ def _dispatch(cfg: SweepConfig, ledger: Ledger, jobs: list[Job], sweep_dir: Path
                 ledger.start_attempt(job, attempt.attempt, attempt.spec, worker, started)
                 tries[job.job_id] += 1
                 inflight[job.job_id] = (attempt.attempt, started)
+                if not ex.reports_start:
+                    clock[job.job_id] = started
                 log.info("start %s attempt %d on %s", job.job_id, attempt.attempt, worker)
                 progress.running(len(inflight))
             events = ex.poll()
-            if limit:
-                events += _overdue(ex, inflight, limit, {e.job_id for e in events if e.kind != "progress"})
             for ev in events:
-                if ev.kind == "progress" or ev.job_id not in inflight:
+                if ev.kind == "started" and ev.job_id in inflight:
+                    clock[ev.job_id] = time.time()
+            if limit:
+                events += _overdue(ex, clock, limit, {e.job_id for e in events if e.kind not in ("progress", "started")})
+            for ev in events:
+                if ev.kind in ("progress", "started") or ev.job_id not in inflight:
                     continue
                 job = by_id[ev.job_id]
                 attempt_no, started = inflight.pop(ev.job_id)
+                clock.pop(ev.job_id, None)
                 now = time.time()
                 if ev.kind == "done":
                     try:
@@ -255,11 +264,12 @@ def _dispatch(cfg: SweepConfig, ledger: Ledger, jobs: list[Job], sweep_dir: Path
                                 "the driver stopped before this attempt finished", "", now, final=False)
 
 
-def _overdue(ex, inflight: dict[str, tuple[int, float]], limit: float, answered: set[str]) -> list:
-    """Cancel the attempts running longer than ``limit`` seconds (other than
-    those with an answer in this poll); a ``timed_out`` event for each."""
+def _overdue(ex, clock: dict[str, float], limit: float, answered: set[str]) -> list:
+    """Cancel the attempts running longer than ``limit`` seconds since their
+    clock started (other than those with an answer in this poll); a
+    ``timed_out`` event for each."""
     now, events = time.time(), []
-    for job_id, (_, started) in inflight.items():
+    for job_id, started in clock.items():
         if job_id not in answered and now - started > limit:
             worker = ex.cancel(job_id)
             events.append(executors.Event(

@@ -125,6 +125,10 @@ class LocalPool:
     """Workers that die holding no job, in a row, before the pool gives up
     (a worker that cannot even start would otherwise respawn forever)."""
 
+    reports_start = True
+    """Its workers send a ``started`` event when the runner starts, the moment
+    ``executor.timeout_min`` counts from."""
+
     def __init__(self, place: Placement, poll_seconds: float = 1.0, progress_seconds: float = 1.0):
         self.place = place
         self.poll_seconds = poll_seconds
@@ -213,6 +217,9 @@ class LocalPool:
                 if kind == "progress":
                     events.append(Event("progress", job_id, payload=msg[2]))
                     continue
+                if kind == "started":
+                    events.append(Event("started", job_id))
+                    continue
                 if kind == "done":
                     events.append(Event("done", job_id, records=msg[2], worker=msg[3]))
                 else:  # error or pruned
@@ -260,6 +267,9 @@ def _exit_text(code: int | None) -> str:
 class _Remote:
     """What the cluster executors share: a fixed number of attempts in flight,
     one device kind and thread count for all of them."""
+
+    reports_start = False
+    """No ``started`` event: a time limit counts from submission."""
 
     def __init__(self, place: Placement, capacity: int):
         self.threads = place.threads

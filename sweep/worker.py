@@ -35,8 +35,13 @@ class Attempt:
     training returns to the trial and stops itself when the pruner says so."""
 
 
-def execute(task: Attempt, on_update: Callable | None = None) -> tuple[list[dict], str]:
-    """Run one attempt here. Returns (records, worker description)."""
+def execute(task: Attempt, on_update: Callable | None = None,
+            on_start: Callable[[], None] | None = None) -> tuple[list[dict], str]:
+    """Run one attempt here. Returns (records, worker description).
+
+    ``on_start`` is called once the runner is imported and about to run: the
+    moment from which ``executor.timeout_min`` counts (a cold worker's imports
+    are not the job's time)."""
     from runners.spec import RunSpec
 
     from sweep.config import resolve_runner
@@ -52,17 +57,20 @@ def execute(task: Attempt, on_update: Callable | None = None) -> tuple[list[dict
         from sweep.search import pruning_hook
 
         on_update = pruning_hook(task.trial, on_update)
+    if on_start is not None:
+        on_start()
     records = runner(spec, on_update=on_update)
     return records, describe_worker(task.spec.get("device", "cpu"))
 
 
-def execute_captured(task: Attempt, on_update: Callable | None = None) -> tuple:
+def execute_captured(task: Attempt, on_update: Callable | None = None,
+                     on_start: Callable[[], None] | None = None) -> tuple:
     """execute(), with the job's own exception turned into data: ("done",
     records, worker), ("pruned", why) for a search trial stopped by its pruner,
     or ("error", traceback). Every executor reports a job's outcome in this one
     format; only a dead worker is left to the executor."""
     try:
-        records, worker = execute(task, on_update)
+        records, worker = execute(task, on_update, on_start)
         return ("done", records, worker)
     except Exception as e:
         optuna = sys.modules.get("optuna")  # loaded if this job is a search trial
@@ -78,9 +86,9 @@ def describe_worker(device: str) -> str:
 # ---------------------------------------------------------------- local pool
 
 def serve(conn, parent_pid: int, progress_seconds: float) -> None:
-    """The local worker loop: receive an Attempt, send back ("done", records,
-    worker) or ("error", traceback); ("progress", payload) while it trains.
-    A None message ends the loop."""
+    """The local worker loop: receive an Attempt, send ("started",) when its
+    runner starts, then ("done", records, worker) or ("error", traceback);
+    ("progress", payload) while it trains. A None message ends the loop."""
     _die_with_parent(parent_pid)
     # Ctrl-C reaches the whole process group; the driver decides what stops.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -100,7 +108,7 @@ def serve(conn, parent_pid: int, progress_seconds: float) -> None:
                 last[0] = t
                 conn.send(("progress", task.job_id, _picklable(args, kwargs)))
 
-        kind, *rest = execute_captured(task, on_update)
+        kind, *rest = execute_captured(task, on_update, lambda: conn.send(("started", task.job_id)))
         conn.send((kind, task.job_id, *rest))
 
 

@@ -89,18 +89,21 @@ def test_worker_death_costs_one_attempt(tmp_path):
 
 def test_attempt_past_the_time_limit_is_killed_and_retried(tmp_path):
     """executor.timeout_min: the hung attempt's worker is killed, the attempt
-    recorded as timed_out, the retry completes; the other jobs are unaffected."""
+    recorded as timed_out, the retry completes; the other jobs are unaffected.
+    The limit counts from the runner's start, not the worker's cold start, so
+    0.2 min is generous for the fake runner's normal jobs on a loaded machine
+    (they take milliseconds; the hung one 600 s)."""
     marks = tmp_path / "marks"
     marks.mkdir()
     t0 = time.monotonic()
-    code = sweep(tmp_path, "executor.timeout_min=0.05", f"+task.options.marker_dir={marks}",
+    code = sweep(tmp_path, "executor.timeout_min=0.2", f"+task.options.marker_dir={marks}",
                  "+task.options.fail_net=snn", "+task.options.fail_width=8", runner="hang_once")
     assert code == 0 and time.monotonic() - t0 < 120   # not the 600 s hang
     assert {s for (s,) in query(tmp_path, "SELECT status FROM runs")} == {"ok"}
     rows = query(tmp_path, "SELECT attempt, outcome, error, worker FROM attempts "
                            "WHERE job_id = 'cartpole.snn.8.s0' ORDER BY attempt")
     assert [(r[0], r[1]) for r in rows] == [(1, "timed_out"), (2, "ok")]
-    assert "executor.timeout_min=0.05" in rows[0][2] and rows[0][3].startswith("local:")
+    assert "executor.timeout_min=0.2" in rows[0][2] and rows[0][3].startswith("local:")
     assert query(tmp_path, "SELECT COUNT(*) FROM attempts WHERE outcome != 'ok'") == [(2,)]
 
 

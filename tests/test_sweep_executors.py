@@ -101,7 +101,10 @@ def test_submitit_job_killed_is_retried(tmp_path):
 @pytest.mark.skipif(not HAS_RAY, reason="ray is not installed (pip install ray); it is optional")
 def test_ray_attempt_past_the_time_limit_is_cancelled_and_retried(tmp_path):
     """executor.timeout_min under Ray: the hung task is force-cancelled (its
-    worker process killed), recorded as timed_out, and the retry completes."""
-    rows = _fault_once(tmp_path, "hang_once", ["executor=ray", "executor.workers=2", "executor.timeout_min=0.1"])
+    worker process killed), recorded as timed_out, and the retry completes.
+    Ray reports no start, so the limit counts from submission and includes a
+    cold Ray worker's imports: 1 min, generous for those on a loaded machine
+    and far below the 600 s hang."""
+    rows = _fault_once(tmp_path, "hang_once", ["executor=ray", "executor.workers=2", "executor.timeout_min=1"])
     assert [(a, o) for a, o, _ in rows] == [(1, "timed_out"), (2, "ok")]
     assert "timeout_min" in rows[0][2]
