@@ -17,6 +17,7 @@ import sqlite3
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from urllib.parse import quote
 
 import numpy as np
 import pandas as pd
@@ -131,7 +132,7 @@ def _connect(path: Path) -> sqlite3.Connection:
     # Read-only, waiting out the driver's short write transactions. A WAL ledger
     # in a folder we cannot write (a copy on read-only storage) cannot get its
     # -shm file: then read it as immutable, which needs no locks.
-    uri = f"file:{path.resolve()}?mode=ro"
+    uri = f"file:{quote(str(path.resolve()))}?mode=ro"  # '?', '#', '%' in a folder name
     con = sqlite3.connect(uri, uri=True, timeout=30.0)
     try:
         con.execute("SELECT count(*) FROM sqlite_master").fetchone()

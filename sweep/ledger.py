@@ -22,6 +22,7 @@ import sqlite3
 import time
 from pathlib import Path
 from typing import Any, Iterable
+from urllib.parse import quote
 
 from sweep.expand import Job, Run
 
@@ -73,7 +74,9 @@ class Ledger:
 
     def __init__(self, path: Path, readonly: bool = False, journal: str = "wal"):
         self.path = Path(path)
-        uri = f"file:{self.path}?mode=ro" if readonly else f"file:{self.path}"
+        # Percent-encoded: '?', '#' or '%' in a folder name would otherwise end
+        # the path or escape (results_dir=out/q?x wrote the ledger to out/q).
+        uri = f"file:{quote(str(self.path.resolve()))}" + ("?mode=ro" if readonly else "")
         # Users may read the file while the sweep runs: wait for their locks.
         self.con = sqlite3.connect(uri, uri=True, timeout=60.0, isolation_level="DEFERRED")
         if not readonly:

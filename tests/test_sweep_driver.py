@@ -187,3 +187,16 @@ def _alive(pid: int) -> bool:
         return Path(f"/proc/{pid}/stat").read_text().split()[2] != "Z"
     except OSError:
         return False
+
+
+@pytest.mark.parametrize("name", ["q?x", "h#y", "p%41z"])
+def test_ledger_lives_in_its_folder_whatever_the_folder_is_called(tmp_path, name):
+    """'?', '#' and '%' in results_dir are part of the path, not of the SQLite URI."""
+    base = tmp_path / name
+    # Quoted for Hydra's override grammar, which reads an unquoted '#' as an error.
+    assert main([*BASE, f"results_dir='{base / 'sweep'}'", "runner=tests.sweep_runners:fake"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [name]
+    assert (base / "sweep" / "ledger.sqlite").is_file()
+    assert query(base, "SELECT COUNT(*) FROM runs WHERE status = 'ok'") == [(8,)]
+    from analysis.load import load_runs
+    assert len(load_runs(base / "sweep")) == 8
