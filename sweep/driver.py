@@ -26,7 +26,7 @@ from pathlib import Path
 from sweep import executors, provenance
 from sweep.config import ConfigError, SweepConfig, cores
 from sweep.expand import Job, expand, grid_runs, seeds_per_job, settings, settings_diff
-from sweep.ledger import FILENAME, Ledger, check_results, last_line
+from sweep.ledger import FILENAME, Ledger, NotALedger, check_results, existing, last_line
 from sweep.lock import SweepLock
 from sweep.worker import Attempt
 
@@ -66,8 +66,11 @@ def run(cfg: SweepConfig, argv: list[str]) -> int:
 def _check_resumable(ledger_path: Path, cfg: SweepConfig) -> set[str]:
     """Finished run ids of an existing sweep in this folder, after checking that
     it was made with the same settings (a different grid is fine)."""
-    if not ledger_path.exists():
-        return set()
+    try:
+        if not existing(ledger_path):
+            return set()
+    except NotALedger as e:
+        raise ConfigError(f"results_dir: {e}; move it away or choose another results_dir") from e
     ledger = Ledger(ledger_path, readonly=True)
     try:
         old = ledger.meta("settings")

@@ -33,6 +33,7 @@ RESULT_KEYS = ("seed", "status", "reason", "eval_return", "eval_return_best", "e
 """Exactly the keys of one result record of ``runners.run_group`` (docs/ledger.md)."""
 
 SCHEMA = """
+BEGIN;
 CREATE TABLE IF NOT EXISTS meta (
     key TEXT PRIMARY KEY,
     value TEXT
@@ -61,12 +62,47 @@ CREATE TABLE IF NOT EXISTS runs (
 );
 CREATE INDEX IF NOT EXISTS runs_cell ON runs (task, net, topology);
 CREATE INDEX IF NOT EXISTS runs_job ON runs (job_id);
+COMMIT;
 """
+TABLES = ("meta", "jobs", "attempts", "runs")
 
 JOURNALS = ("wal", "delete")
 
 FINISHED = ("ok", "diverged")
 """Run statuses that are results: a resumed sweep skips these runs."""
+
+
+class NotALedger(Exception):
+    """A file where the ledger should be that is not one (one-line message)."""
+
+
+def existing(path: Path) -> bool:
+    """Whether ``path`` holds a sweep's ledger to resume. False for no file, an
+    empty file or an SQLite file without tables (a ledger whose creation was
+    cut short: the schema is written in one transaction, so it is all there or
+    none of it). Raises :class:`NotALedger` for anything else that is not a ledger."""
+    path = Path(path)
+    if not path.exists() or (path.is_file() and path.stat().st_size == 0):
+        return False
+    if not path.is_file():
+        raise NotALedger(f"{path} is not a file")
+    try:
+        con = sqlite3.connect(f"file:{quote(str(path.resolve()))}?mode=ro", uri=True, timeout=60.0)
+        try:
+            tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+            if tables:
+                (check,) = con.execute("PRAGMA quick_check(1)").fetchone()  # a truncated file fails here
+                if check != "ok":
+                    raise sqlite3.DatabaseError(check)
+        finally:
+            con.close()
+    except sqlite3.DatabaseError as e:
+        raise NotALedger(f"{path} is not a readable sweep ledger ({e})") from e
+    if not tables:
+        return False
+    if not set(TABLES) <= tables:
+        raise NotALedger(f"{path} is an SQLite file of something else (tables: {', '.join(sorted(tables))})")
+    return True
 
 
 class Ledger:

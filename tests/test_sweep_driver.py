@@ -200,3 +200,41 @@ def test_ledger_lives_in_its_folder_whatever_the_folder_is_called(tmp_path, name
     assert query(base, "SELECT COUNT(*) FROM runs WHERE status = 'ok'") == [(8,)]
     from analysis.load import load_runs
     assert len(load_runs(base / "sweep")) == 8
+
+
+def _truncated(path: Path) -> None:
+    assert main([*BASE, f"results_dir={path.parent}", "runner=tests.sweep_runners:fake"]) == 0
+    data = path.read_bytes()
+    for extra in path.parent.glob("ledger.sqlite-*"):
+        extra.unlink()
+    path.write_bytes(data[: len(data) // 2])
+
+
+def _foreign(path: Path) -> None:
+    con = sqlite3.connect(path)
+    con.execute("CREATE TABLE photos (id INTEGER)")
+    con.commit()
+    con.close()
+
+
+@pytest.mark.parametrize("make, ok", [
+    (lambda p: p.write_bytes(b""), True),                       # killed as the file appeared
+    (lambda p: sqlite3.connect(p).close(), True),               # an SQLite file with no tables
+    (lambda p: p.write_text("not a database\n" * 100), False),  # text
+    (lambda p: p.write_bytes(bytes(range(256)) * 64), False),   # garbage
+    (_foreign, False),                                          # another program's SQLite file
+    (_truncated, False),                                        # half a real ledger
+], ids=["empty", "no-tables", "text", "garbage", "foreign", "truncated"])
+def test_a_ledger_that_is_not_one_is_new_or_one_line_and_exit_2(tmp_path, make, ok, capsys):
+    ledger = tmp_path / "sweep" / "ledger.sqlite"
+    ledger.parent.mkdir()
+    make(ledger)
+    before = ledger.read_bytes()
+    capsys.readouterr()
+    code = sweep(tmp_path)
+    err = capsys.readouterr().err.strip().splitlines()
+    if ok:
+        assert code == 0 and query(tmp_path, "SELECT COUNT(*) FROM runs WHERE status = 'ok'") == [(8,)]
+    else:
+        assert code == 2 and len(err) == 1 and "results_dir:" in err[0] and "Traceback" not in err[0], err
+        assert ledger.read_bytes() == before
