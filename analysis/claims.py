@@ -238,10 +238,14 @@ def to_markdown(df: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+BEGIN, END = "<!-- claims:begin -->", "<!-- claims:end -->"
+
+
 def main(argv: list[str]) -> int:
+    """``python -m analysis.claims SWEEP [--all-runs] [--update FILE]``: print the
+    claim table as markdown, or write it between FILE's claims markers."""
     if not argv or argv[0] in ("-h", "--help"):
-        print("usage: python -m analysis.claims SWEEP [--all-runs]   (prints the claim table as markdown)",
-              file=sys.stderr)
+        print("usage: python -m analysis.claims SWEEP [--all-runs] [--update REPRODUCTION.md]", file=sys.stderr)
         return 2
     from analysis.load import complete_seed_rounds, first_rounds
 
@@ -250,8 +254,21 @@ def main(argv: list[str]) -> int:
     n = complete_seed_rounds(runs)
     if "--all-runs" not in argv and n:
         runs = first_rounds(runs, n)
-    print(f"<!-- python -m analysis.claims {argv[0]}: {n} complete seed rounds -->")
-    print(to_markdown(claims_both(runs)))
+    commits = sorted({str((m or {}).get("git_commit") or "-")[:12] for m in sweep.meta.values()})
+    block = (f"{BEGIN}\n_Written by `python -m analysis.claims {argv[0]} --update` from the ledger: "
+             f"{n} complete seed rounds ({len(runs)} runs), trained at commit {', '.join(commits)}._\n\n"
+             + to_markdown(claims_both(runs)) + END)
+    if "--update" in argv:
+        target = Path(argv[argv.index("--update") + 1])
+        text = target.read_text()
+        if BEGIN not in text or END not in text:
+            print(f"{target}: no {BEGIN} ... {END} block", file=sys.stderr)
+            return 2
+        head, rest = text.split(BEGIN, 1)
+        target.write_text(head + block + rest.split(END, 1)[1])
+        print(f"{target}: claims block updated ({n} complete seed rounds)")
+    else:
+        print(block)
     return 0
 
 

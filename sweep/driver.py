@@ -53,7 +53,7 @@ def run(cfg: SweepConfig, argv: list[str]) -> int:
         _print_plan(cfg, runs, expand(cfg, finished), finished, ledger_path)
         return 0
 
-    sweep_dir.mkdir(parents=True, exist_ok=True)
+    make_sweep_dir(sweep_dir)
     with SweepLock(sweep_dir):
         handler = _log_to(sweep_dir / LOG_FILE)
         try:
@@ -63,9 +63,26 @@ def run(cfg: SweepConfig, argv: list[str]) -> int:
             handler.close()
 
 
+def make_sweep_dir(sweep_dir: Path) -> None:
+    """Create the sweep folder, or say in one line why it cannot be one."""
+    try:
+        sweep_dir.mkdir(parents=True, exist_ok=True)
+        if not os.access(sweep_dir, os.W_OK | os.X_OK):
+            raise PermissionError(13, "not writable")
+    except OSError as e:
+        raise ConfigError(f"results_dir: {sweep_dir} cannot be the sweep folder ({e.strerror or e}); "
+                          "allowed: a writable folder, or a path where one can be created") from e
+
+
 def _check_resumable(ledger_path: Path, cfg: SweepConfig) -> set[str]:
     """Finished run ids of an existing sweep in this folder, after checking that
     it was made with the same settings (a different grid is fine)."""
+    for parent in (ledger_path.parent, *ledger_path.parent.parents):
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(f"results_dir: {parent} is a file, so {ledger_path.parent} cannot be the "
+                                  "sweep folder; allowed: a folder, or a path where one can be created")
+            break
     try:
         if not existing(ledger_path):
             return set()

@@ -336,7 +336,7 @@ def run(cfg: SweepConfig, argv: list[str]) -> int:
     if cfg.dry_run:
         _print_plan(cfg, sweep_dir, study_name)
         return 0
-    sweep_dir.mkdir(parents=True, exist_ok=True)
+    driver.make_sweep_dir(sweep_dir)
     with SweepLock(sweep_dir):
         handler = driver._log_to(sweep_dir / driver.LOG_FILE)
         try:

@@ -238,3 +238,15 @@ def test_a_ledger_that_is_not_one_is_new_or_one_line_and_exit_2(tmp_path, make, 
     else:
         assert code == 2 and len(err) == 1 and "results_dir:" in err[0] and "Traceback" not in err[0], err
         assert ledger.read_bytes() == before
+
+
+@pytest.mark.parametrize("where", ["file", "under-file", "proc"])
+def test_results_dir_that_cannot_be_a_folder_is_one_line_and_exit_2(tmp_path, where, capsys):
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    target = {"file": a_file, "under-file": a_file / "sub", "proc": Path("/proc/no_sweep_here")}[where]
+    capsys.readouterr()
+    code = main([*BASE, f"results_dir={target}", "runner=tests.sweep_runners:fake"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("sweep: results_dir: "), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"] and a_file.read_text() == "x"
