@@ -13,6 +13,46 @@ import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
+def within(low: float | None = None, high: float | None = None, *, low_open: bool = False,
+           high_open: bool = False, default=dataclasses.MISSING, default_factory=dataclasses.MISSING):
+    """A dataclass field whose value must lie in [low, high] (an end open with
+    ``low_open`` / ``high_open``; None = unbounded). The range is written here
+    once, next to the field; :func:`check_ranges` enforces every such field.
+
+        envs: int = within(1, default=512)
+    """
+    return field(default=default, default_factory=default_factory,
+                 metadata={"range": (low, high, low_open, high_open)})
+
+
+def describe_range(rng: tuple) -> str:
+    """(0, 1, False, True) -> 'within [0, 1)'; (1, None, ...) -> '>= 1'."""
+    low, high, low_open, high_open = rng
+    if high is None:
+        return f"{'>' if low_open else '>='} {low:g}"
+    if low is None:
+        return f"{'<' if high_open else '<='} {high:g}"
+    return f"within {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+
+
+def check_ranges(obj, prefix: str = "") -> None:
+    """Raise ValueError('key: value; allowed: RANGE') for the first field of
+    ``obj`` (a dataclass, nested ones included) outside its :func:`within` range."""
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            check_ranges(value, f"{prefix}{f.name}.")
+            continue
+        rng = f.metadata.get("range")
+        if rng is None or isinstance(value, bool) or not isinstance(value, (int, float)):
+            continue
+        low, high, low_open, high_open = rng
+        ok = value == value and (low is None or (value > low if low_open else value >= low)) \
+            and (high is None or (value < high if high_open else value <= high))
+        if not ok:
+            raise ValueError(f"{prefix}{f.name}: {value!r}; allowed: {describe_range(rng)}")
+
+
 NETS = ("ann", "snn", "popsan")
 SURROGATES = ("rectangular", "polynomial", "sigmoid", "gaussian")
 RESETS = ("hard", "soft")
@@ -23,41 +63,41 @@ VALUE_SCALER_UPDATES = ("values_and_returns", "returns")
 class PPOConfig:
     """PPO settings with skrl 1.4 semantics (SPEC §3)."""
 
-    envs: int = 512
+    envs: int = within(1, default=512)
     """Training environments per member (>= 1)."""
-    rollouts: int = 16
+    rollouts: int = within(1, default=16)
     """Environment steps per member per update (rollout length, >= 1)."""
-    updates: int = 100
+    updates: int = within(1, default=100)
     """Number of PPO updates (training length = envs * rollouts * updates)."""
-    learning_epochs: int = 8
+    learning_epochs: int = within(1, default=8)
     """Passes over each rollout (>= 1)."""
-    mini_batches: int = 1
+    mini_batches: int = within(1, default=1)
     """Contiguous time-major minibatches per epoch (divides envs * rollouts)."""
-    discount: float = 0.99
+    discount: float = within(0, 1, default=0.99)
     """Discount factor gamma in [0, 1]."""
-    gae_lambda: float = 0.95
+    gae_lambda: float = within(0, 1, default=0.95)
     """GAE lambda in [0, 1]."""
-    learning_rate: float = 3e-4
+    learning_rate: float = within(0, low_open=True, default=3e-4)
     """Initial Adam learning rate (> 0)."""
-    kl_target: float = 0.008
+    kl_target: float = within(0, default=0.008)
     """KL-adaptive LR target: lr/1.5 above 2x, lr*1.5 below 1/2x; 0 disables."""
-    lr_min: float = 1e-6
+    lr_min: float = within(0, low_open=True, default=1e-6)
     """Lower clamp of the KL-adaptive learning rate."""
-    lr_max: float = 1e-2
+    lr_max: float = within(0, low_open=True, default=1e-2)
     """Upper clamp of the KL-adaptive learning rate."""
-    grad_norm_clip: float = 1.0
+    grad_norm_clip: float = within(0, default=1.0)
     """Per-member global gradient-norm clip; 0 disables (Ant)."""
-    ratio_clip: float = 0.2
+    ratio_clip: float = within(0, low_open=True, default=0.2)
     """PPO probability-ratio clip epsilon."""
-    value_clip: float = 0.2
+    value_clip: float = within(0, default=0.2)
     """Clip of the predicted value around the stored one; 0 disables."""
-    entropy_scale: float = 0.0
+    entropy_scale: float = within(0, default=0.0)
     """Entropy bonus coefficient."""
-    value_loss_scale: float = 2.0
+    value_loss_scale: float = within(0, default=2.0)
     """Coefficient of the value loss."""
-    reward_scale: float = 0.1
+    reward_scale: float = within(0, low_open=True, default=0.1)
     """Rewards are multiplied by this before GAE (skrl's rewards_shaper)."""
-    scaler_clip: float = 5.0
+    scaler_clip: float = within(0, low_open=True, default=5.0)
     """Clip of the running standard scalers (observations and values)."""
     value_scaler_update: str = "values_and_returns"
     """What the value scaler's running statistics absorb at each update.
@@ -65,23 +105,23 @@ class PPOConfig:
     bootstrapped returns. returns: the returns only, so the critic's own
     predictions never feed the scale they are denormalised with (in most
     collapsed Cartpole runs that scale had run away to 1e3-5e7)."""
-    bptt: int = 1
+    bptt: int = within(1, default=1)
     """Sequence length L for recurrent state at update time; divides rollouts."""
-    eval_envs: int = 0
+    eval_envs: int = within(0, default=0)
     """Evaluation environments per member; 0 means the same as ``envs``."""
     eval: bool = True
     """Run the deterministic evaluation phase after training (the final policy,
     and the best checkpoint's if ``checkpoint_interval`` > 0)."""
-    checkpoint_interval: int = 80
+    checkpoint_interval: int = within(0, default=80)
     """skrl's ``experiment.checkpoint_interval``, in environment steps (>= 0, a
     multiple of ``rollouts``): how often the best-checkpoint rule
     (``ppo.BestCheckpoint``) scores the policy; 0 = no best checkpoint. skrl's
     Isaac Gym Cartpole example: 80 (every 5 updates)."""
-    write_interval: int = 16
+    write_interval: int = within(1, default=16)
     """skrl's ``experiment.write_interval``, in environment steps (>= 1): the
     window of the training-return series that a checkpoint's score averages.
     skrl's Cartpole example: 16."""
-    chunk_samples: int = 0
+    chunk_samples: int = within(-1, default=0)
     """Most samples (over all members) in one forward/backward; larger
     minibatches accumulate gradients over chunks (the same gradient, a
     cache-sized working set for stacked members on a CPU). 0 = auto: 8192 on
@@ -98,19 +138,19 @@ class PPOConfig:
 class SNNConfig:
     """LIF settings of the SNN (SPEC §2, paper Table 1)."""
 
-    decay: float = 0.2
+    decay: float = within(0, 1, high_open=True, default=0.2)
     """Membrane decay per tick, in [0, 1)."""
-    threshold: float = 0.5
+    threshold: float = within(0, low_open=True, default=0.5)
     """Firing threshold v_thr (> 0)."""
     surrogate: str = "rectangular"
     """Surrogate gradient: rectangular | polynomial | sigmoid | gaussian."""
-    width: float = 0.5
+    width: float = within(0, low_open=True, default=0.5)
     """Surrogate peak width a (> 0)."""
     detach_reset: bool = False
     """Stop the gradient through the reset term (STBP: false)."""
     reset: str = "hard"
     """hard: v -> 0 after a spike (paper); soft: subtract the threshold (Eq. 10)."""
-    ticks: int = 1
+    ticks: int = within(1, default=1)
     """Network ticks per environment step (>= 1)."""
     fused: bool = True
     """Run a spiking tick whose previous membrane carries no gradient (every

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import inspect
+import shutil
 import os
 import re
 from dataclasses import dataclass, field
@@ -22,12 +24,15 @@ from typing import Any
 
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from runners.spec import RESETS, SURROGATES, VALUE_SCALER_UPDATES, PopSANConfig, PPOConfig, SNNConfig
+from runners.spec import RESETS, SURROGATES, VALUE_SCALER_UPDATES, check_ranges, within, PopSANConfig, PPOConfig, SNNConfig
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 """The YAML tree (conf/config.yaml and its groups)."""
 
 GRID_ORDERS = ("rounds", "longest")
+MAX_SEEDS = 10_000
+"""Seeds per cell at most: a typo such as seeds=100000000 is an error, not a
+plan of 10^8 runs per cell that fills the memory before anything runs."""
 GROUPS = ("task", "ppo", "snn", "popsan", "grid", "executor", "search", "experiment")
 """Config groups: a directory of conf/ each; `GROUP=OPTION` picks a file."""
 
@@ -74,15 +79,15 @@ class ExecutorConfig:
 
     name: str = "local"
     """local (worker processes here) | ray | slurm (submitit)."""
-    workers: int = 0
+    workers: int = within(0, 4096, default=0)
     """Jobs in flight at once. local: 0 = one per core on cpu, gpus x jobs_per_gpu
     on cuda; ray: 0 = cluster CPUs / threads_per_worker; slurm: jobs queued at once."""
-    threads_per_worker: int = 0
+    threads_per_worker: int = within(0, 4096, default=0)
     """torch CPU threads per job; local: 0 = cores / workers (never oversubscribe);
     ray: CPUs reserved per task; slurm: cpus_per_task (0 = 1)."""
-    jobs_per_gpu: int = 1
+    jobs_per_gpu: int = within(1, default=1)
     """With device=cuda: jobs sharing one GPU (ray: each reserves 1/jobs_per_gpu)."""
-    gpus: int = 0
+    gpus: int = within(0, default=0)
     """local, device=cuda: GPUs to use; 0 = all visible."""
     address: str = ""
     """ray: "" starts a local instance; otherwise ray.init(address=...)."""
@@ -90,14 +95,14 @@ class ExecutorConfig:
     """slurm: submitit cluster, slurm | local (subprocesses here) | debug (in-process)."""
     partition: str = ""
     """slurm: partition ("" = the cluster's default)."""
-    timeout_min: float = 0.0
+    timeout_min: float = within(0, default=0.0)
     """Time limit per job attempt, in minutes; 0 = none. local, ray: an attempt
     still running then is stopped (its worker killed) and recorded as
     ``timed_out``, retried while ``max_attempts`` allows; slurm: the job's time
     limit, which Slurm enforces (required, > 0; conf/executor/slurm.yaml: 240)."""
     slurm: dict[str, Any] = field(default_factory=dict)
     """slurm: extra submitit parameters, passed as slurm_KEY=VALUE."""
-    poll_seconds: float = 0.0
+    poll_seconds: float = within(0, 3600, default=0.0)
     """How often the driver polls for finished jobs; 0 = executor default."""
 
 
@@ -111,24 +116,24 @@ class SearchConfig:
     """Run the study (``+experiment=cartpole_search``) instead of ``grid``."""
     study: str = ""
     """Study name in SWEEP/optuna.journal; "" = the sweep's ``name``."""
-    n_trials: int = 50
+    n_trials: int = within(1, default=50)
     """Trials in the study in total, over every invocation (a rerun adds the
     missing ones); >= 1. Not part of the settings a rerun must match."""
     sampler: str = "tpe"
     """tpe (Optuna's TPESampler, constant liar with parallel trials) | random."""
     seed: int = 0
     """Sampler seed; a rerun offsets it by the trials already in the study."""
-    startup_trials: int = 10
+    startup_trials: int = within(0, default=10)
     """tpe: random trials before TPE models the results (n_startup_trials); >= 0."""
     pruner: str = "median"
     """median (MedianPruner) | threshold (ThresholdPruner, prune_below) | none."""
-    pruner_startup_trials: int = 5
+    pruner_startup_trials: int = within(0, default=5)
     """median: complete trials before any trial is pruned; >= 0."""
-    pruner_warmup_updates: int = 10
+    pruner_warmup_updates: int = within(0, default=10)
     """PPO updates a trial runs before it may be pruned (n_warmup_steps); >= 0."""
     prune_below: float = 0.0
     """threshold: prune a trial whose median training return falls below this."""
-    report_every: int = 1
+    report_every: int = within(1, default=1)
     """The running job reports its training return to the trial every N PPO
     updates; >= 1. Each report appends to the journal with an fsync (~7 ms on
     this VM), against ~60 ms for a small Cartpole update at the paper's budget."""
@@ -158,9 +163,9 @@ class SweepConfig:
     """The sweep folder (ledger.sqlite, sweep.log, report/); relative to the cwd."""
     task: TaskConfig = field(default_factory=TaskConfig)
     grid: GridConfig = field(default_factory=GridConfig)
-    seeds: int = 20
-    """Seeds 0..seeds-1 per (net, topology); >= 1."""
-    seeds_per_job: int = 0
+    seeds: int = within(1, MAX_SEEDS, default=20)
+    """Seeds 0..seeds-1 per (net, topology)."""
+    seeds_per_job: int = within(0, MAX_SEEDS, default=0)
     """K seeds trained stacked in one job; 0 = auto (1 on cpu, all seeds on cuda)."""
     ppo: PPOConfig = field(default_factory=PPOConfig)
     snn: SNNConfig = field(default_factory=SNNConfig)
@@ -169,8 +174,8 @@ class SweepConfig:
     search: SearchConfig = field(default_factory=SearchConfig)
     device: str = "cpu"
     """cpu | cuda | cuda:N: where networks and torch environments live."""
-    max_attempts: int = 3
-    """Attempts per job in one invocation before its runs are marked failed; >= 1."""
+    max_attempts: int = within(1, 100, default=3)
+    """Attempts per job in one invocation before its runs are marked failed."""
     runner: str = "runners:run_group"
     """The job callable as "module:function": fn(spec: RunSpec, on_update=None) -> list[dict]."""
     dry_run: bool = False
@@ -227,7 +232,15 @@ def options(group: str) -> list[str]:
 
 
 def validate(c: SweepConfig) -> None:
-    """Value checks the schema's types cannot express. Raises ConfigError."""
+    """Value checks the schema's types cannot express. Raises ConfigError.
+
+    Every numeric range is declared once, next to its field (``within``), and
+    checked here by one generic pass; what follows are the choices and the
+    constraints between fields."""
+    try:
+        check_ranges(c)
+    except ValueError as e:
+        raise ConfigError(str(e)) from e
     tasks = options("task")
     if c.task.name not in tasks:
         _bad("task.name", repr(c.task.name), tasks)
@@ -248,14 +261,15 @@ def validate(c: SweepConfig) -> None:
         if tuple(topo) in seen:
             raise ConfigError(f"grid.topologies: {list(topo)} appears twice")
         seen.add(tuple(topo))
-    _at_least("seeds", c.seeds, 1)
-    _at_least("seeds_per_job", c.seeds_per_job, 0)
-    _at_least("max_attempts", c.max_attempts, 1)
-    for key in ("envs", "rollouts", "updates", "learning_epochs", "mini_batches", "bptt"):
-        _at_least(f"ppo.{key}", getattr(c.ppo, key), 1)
-    _at_least("ppo.eval_envs", c.ppo.eval_envs, 0)
-    _at_least("ppo.write_interval", c.ppo.write_interval, 1)
-    _at_least("ppo.checkpoint_interval", c.ppo.checkpoint_interval, 0)
+    p = c.ppo
+    if p.rollouts % p.bptt:
+        raise ConfigError(f"ppo.bptt: {p.bptt}; allowed: a divisor of ppo.rollouts={p.rollouts}")
+    sequences = p.envs * (p.rollouts // p.bptt)
+    if sequences % p.mini_batches:
+        raise ConfigError(f"ppo.mini_batches: {p.mini_batches}; allowed: a divisor of the {sequences} "
+                          f"sequences per rollout (ppo.envs x ppo.rollouts / ppo.bptt)")
+    if p.lr_min > p.lr_max:
+        raise ConfigError(f"ppo.lr_min: {p.lr_min}; allowed: <= ppo.lr_max={p.lr_max}")
     if c.ppo.checkpoint_interval % c.ppo.rollouts:
         raise ConfigError(f"ppo.checkpoint_interval: {c.ppo.checkpoint_interval} env steps; allowed: 0 or a "
                           f"multiple of ppo.rollouts={c.ppo.rollouts} (checkpoints fall right after an update)")
@@ -267,11 +281,6 @@ def validate(c: SweepConfig) -> None:
         _bad("snn.surrogate", repr(c.snn.surrogate), SURROGATES)
     if c.snn.reset not in RESETS:
         _bad("snn.reset", repr(c.snn.reset), RESETS)
-    _at_least("snn.ticks", c.snn.ticks, 1)
-    if not c.snn.threshold > 0:
-        raise ConfigError(f"snn.threshold: {c.snn.threshold}; allowed: > 0")
-    if not c.snn.width > 0:
-        raise ConfigError(f"snn.width: {c.snn.width}; allowed: > 0")
     if not re.fullmatch(r"cpu|cuda(:\d+)?", c.device):
         _bad("device", repr(c.device), ("cpu", "cuda", "cuda:N"))
     if c.device.startswith("cuda"):
@@ -284,15 +293,14 @@ def validate(c: SweepConfig) -> None:
     ex = c.executor
     if ex.name not in EXECUTORS:
         _bad("executor.name", repr(ex.name), EXECUTORS)
-    _at_least("executor.workers", ex.workers, 0)
-    _at_least("executor.threads_per_worker", ex.threads_per_worker, 0)
-    _at_least("executor.jobs_per_gpu", ex.jobs_per_gpu, 1)
-    _at_least("executor.gpus", ex.gpus, 0)
     if not ex.timeout_min >= 0 or (ex.name == "slurm" and ex.timeout_min <= 0):
         raise ConfigError(f"executor.timeout_min: {ex.timeout_min}; allowed: minutes "
                           + ("> 0 (Slurm needs a time limit)" if ex.name == "slurm" else ">= 0 (0 = no limit)"))
     if ex.name == "slurm" and ex.cluster not in SUBMITIT_CLUSTERS:
         _bad("executor.cluster", repr(ex.cluster), SUBMITIT_CLUSTERS)
+    if ex.name == "slurm" and ex.cluster == "slurm" and shutil.which("sbatch") is None:
+        raise ConfigError("executor.cluster: 'slurm' but no sbatch on this machine's PATH; allowed here: "
+                          "executor.cluster=local or debug (submitit without Slurm), or executor=local")
     if ex.name == "ray":
         try:
             importlib.import_module("ray")
@@ -308,11 +316,6 @@ def _validate_search(c: SweepConfig) -> None:
     if c.task.name == "tracking":
         raise ConfigError("search.enabled: the tracking task has no returns to optimise; "
                           "allowed: an RL task (cartpole, ant, ant_v4)")
-    _at_least("search.n_trials", s.n_trials, 1)
-    _at_least("search.startup_trials", s.startup_trials, 0)
-    _at_least("search.pruner_startup_trials", s.pruner_startup_trials, 0)
-    _at_least("search.pruner_warmup_updates", s.pruner_warmup_updates, 0)
-    _at_least("search.report_every", s.report_every, 1)
     if s.sampler not in SAMPLERS:
         _bad("search.sampler", repr(s.sampler), SAMPLERS)
     if s.pruner not in PRUNERS:
@@ -346,6 +349,13 @@ def resolve_runner(path: str):
         raise ConfigError(f"runner: cannot import '{path}' ({type(e).__name__}: {_one_line(e)})") from e
     if not callable(obj):
         raise ConfigError(f"runner: '{path}' is not callable")
+    try:
+        inspect.signature(obj).bind(None, on_update=None)
+    except TypeError as e:
+        raise ConfigError(f"runner: '{path}' cannot be called as fn(spec, on_update=...) ({e}); "
+                          "allowed: a job callable such as runners:run_group") from e
+    except ValueError:
+        pass  # no signature to read (some builtins): left to the first job
     return obj
 
 
@@ -414,11 +424,6 @@ def _field_type(cls, f):
 
 def _bad(key: str, value: str, allowed) -> None:
     raise ConfigError(f"{key}: unknown value {value}; allowed: {', '.join(map(str, allowed))}")
-
-
-def _at_least(key: str, value: int, low: int) -> None:
-    if value < low:
-        raise ConfigError(f"{key}: {value}; allowed: an integer >= {low}")
 
 
 def _one_line(e: BaseException) -> str:

@@ -3,6 +3,7 @@ configs stop with exit code 2 before anything is written."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -123,7 +124,37 @@ BAD = [
     (["device=tpu"], "device"),
     (["runner=nowhere:fn"], "runner"),
     (["grid.topologies=[[64]"], "grid.topologies"),
-]
+    # ranges, declared once next to each field (runners/spec.py, sweep/config.py)
+    (["ppo.learning_rate=-1"], "ppo.learning_rate"),
+    (["ppo.learning_rate=0"], "ppo.learning_rate"),
+    (["ppo.discount=2"], "ppo.discount"),
+    (["ppo.gae_lambda=-0.1"], "ppo.gae_lambda"),
+    (["ppo.chunk_samples=-5"], "ppo.chunk_samples"),
+    (["ppo.envs=0"], "ppo.envs"),
+    (["ppo.updates=0"], "ppo.updates"),
+    (["ppo.ratio_clip=0"], "ppo.ratio_clip"),
+    (["ppo.reward_scale=0"], "ppo.reward_scale"),
+    (["ppo.write_interval=0"], "ppo.write_interval"),
+    (["ppo.lr_min=0.1", "ppo.lr_max=0.01"], "ppo.lr_min"),
+    (["snn.decay=1.5"], "snn.decay"),
+    (["snn.decay=1"], "snn.decay"),
+    (["snn.threshold=0"], "snn.threshold"),
+    (["snn.width=-1"], "snn.width"),
+    (["snn.ticks=0"], "snn.ticks"),
+    (["executor.poll_seconds=-1"], "executor.poll_seconds"),
+    (["executor.workers=-2"], "executor.workers"),
+    (["seeds=100000000", "dry_run=true"], "seeds"),
+    (["seeds_per_job=-1"], "seeds_per_job"),
+    # constraints between fields, checked before anything runs
+    (["ppo.bptt=3"], "ppo.bptt"),
+    (["ppo.mini_batches=7"], "ppo.mini_batches"),
+    (["ppo.checkpoint_interval=10"], "ppo.checkpoint_interval"),
+    (["ppo.value_scaler_update=targets"], "ppo.value_scaler_update"),
+    (["grid.order=random"], "grid.order"),
+    (["runner=os:getcwd"], "runner"),
+    (["runner=os"], "runner"),
+    (["runner=os:sep"], "runner"),
+] + ([(["executor=slurm"], "executor.cluster")] if shutil.which("sbatch") is None else [])  # no Slurm here
 
 
 @pytest.mark.parametrize("overrides,key", BAD, ids=[" ".join(o) for o, _ in BAD])
