@@ -128,8 +128,10 @@ def main() -> None:
     print(f"timed: {args.updates} of {FULL_UPDATES} updates, {args.eval_steps} of 500 evaluation steps"
           f"{' (extrapolated)' if args.updates < FULL_UPDATES or args.eval_steps < 500 else ''}; "
           f"1 seed per job{f' and {args.stack} stacked' if args.stack else ''}\n")
-    run_group(RunSpec(task="cartpole", net="snn", topology=[8], seeds=[0], threads=args.threads,
-                      ppo=PPOConfig(envs=64, updates=1, eval=False)))  # warm-up
+    # Warm-up, large enough for the fused LIF kernels (runners/lif_kernel.py): their
+    # one-time compile must not land in a timed cell, where --updates < 100 would scale it up.
+    run_group(RunSpec(task="cartpole", net="snn", topology=[64], seeds=[0], threads=args.threads,
+                      ppo=PPOConfig(envs=512, updates=1, eval=False)))
 
     head = "| topology | net | train CPU s/run | eval CPU s/run | CPU s/run | wall s/run |"
     sep = "|---|---|---|---|---|---|"
