@@ -169,6 +169,9 @@ class Ledger:
             self.con.executemany(
                 "UPDATE runs SET job_id = ?, status = 'pending', reason = NULL WHERE run_id = ?",
                 [(job.job_id, r.run_id) for r in job.runs])
+        # A job none of whose runs points at it any more was regrouped away.
+        self.con.execute("UPDATE jobs SET status = 'superseded' WHERE status IN ('pending', 'failed') "
+                         "AND job_id NOT IN (SELECT job_id FROM runs WHERE job_id IS NOT NULL)")
         self.con.commit()
 
     def close_interrupted(self, now: float) -> int:

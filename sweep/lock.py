@@ -26,7 +26,12 @@ class SweepLock:
         self.fd: int | None = None
 
     def __enter__(self) -> "SweepLock":
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            # O_NOFOLLOW: a symlink planted as .lock must not get its target truncated.
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+        except OSError as e:
+            raise SweepLocked(f"results_dir: {self.path} cannot be the sweep's lock file ({e.strerror}"
+                              f"{': it is a symbolic link' if self.path.is_symlink() else ''}); remove it") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

@@ -109,7 +109,13 @@ def serve(conn, parent_pid: int, progress_seconds: float) -> None:
                 conn.send(("progress", task.job_id, _picklable(args, kwargs)))
 
         kind, *rest = execute_captured(task, on_update, lambda: conn.send(("started", task.job_id)))
-        conn.send((kind, task.job_id, *rest))
+        try:
+            payload = pickle.dumps((kind, task.job_id, *rest))
+        except Exception as e:  # a runner's result the driver cannot receive is the job's error
+            payload = pickle.dumps(("error", task.job_id, f"the runner's result cannot be sent to the driver "
+                                    f"(it must pickle: plain numbers, strings, lists, dicts): "
+                                    f"{type(e).__name__}: {e}"))
+        conn.send_bytes(payload)
 
 
 def _picklable(args, kwargs):

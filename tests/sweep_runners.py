@@ -26,6 +26,15 @@ def fake(spec, on_update=None):
                     else "ok") for seed in spec.seeds]
 
 
+def unpicklable(spec, on_update=None):
+    """The selected jobs return a record holding a lambda, which cannot be sent
+    back to the driver; fake otherwise."""
+    records = fake(spec, on_update)
+    if _selected(spec):
+        records[0]["metrics"] = {"callback": lambda: None}
+    return records
+
+
 def raising(spec, on_update=None):
     """Raises for the jobs whose net/width match fail_net/fail_width; fake otherwise."""
     if _selected(spec):

@@ -250,3 +250,38 @@ def test_results_dir_that_cannot_be_a_folder_is_one_line_and_exit_2(tmp_path, wh
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and err[0].startswith("sweep: results_dir: "), err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_file"] and a_file.read_text() == "x"
+
+
+def test_a_result_that_cannot_be_pickled_is_the_jobs_error_with_its_reason(tmp_path):
+    code = sweep(tmp_path, "max_attempts=2", "+task.options.fail_net=snn", "+task.options.fail_width=8",
+                 runner="unpicklable")
+    assert code == 1
+    rows = query(tmp_path, "SELECT outcome, error FROM attempts WHERE job_id LIKE 'cartpole.snn.8.%'")
+    assert rows and all(o == "error" and "cannot be sent to the driver" in e for o, e in rows), rows
+    assert query(tmp_path, "SELECT COUNT(*) FROM runs WHERE status = 'ok'") == [(6,)]  # the others finished
+
+
+def test_a_symlink_planted_as_the_lock_is_refused_and_its_target_untouched(tmp_path, capsys):
+    (tmp_path / "sweep").mkdir()
+    precious = tmp_path / "precious.txt"
+    precious.write_text("keep me")
+    (tmp_path / "sweep" / ".lock").symlink_to(precious)
+    capsys.readouterr()
+    assert sweep(tmp_path) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "symbolic link" in err[0], err
+    assert precious.read_text() == "keep me"
+
+
+def test_regrouped_jobs_are_marked_superseded_not_left_pending(tmp_path):
+    """seeds_per_job changed between invocations: the old grouping's unfinished
+    job rows no longer stand for any run."""
+    same = ("seeds=4", "+task.options.fail_net=snn", "max_attempts=1")
+    assert sweep(tmp_path, *same, "seeds_per_job=2", runner="raising") == 1
+    assert sweep(tmp_path, *same, "seeds_per_job=1", runner="raising") == 1
+    statuses = dict(query(tmp_path, "SELECT status, COUNT(*) FROM jobs GROUP BY status"))
+    # The 4 two-seed SNN jobs of the first grouping now stand for no run.
+    assert "pending" not in statuses and statuses.get("superseded", 0) == 4, statuses
+    orphans = query(tmp_path, "SELECT COUNT(*) FROM jobs WHERE status != 'superseded' "
+                              "AND job_id NOT IN (SELECT job_id FROM runs)")
+    assert orphans == [(0,)]
