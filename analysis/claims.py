@@ -87,6 +87,13 @@ def _median_of(scores: dict[str, np.ndarray], archs: list[str]) -> float:
     return float(np.median(np.concatenate(parts))) if parts else np.nan
 
 
+def _best(scores: dict[str, np.ndarray], cells: dict[str, dict]) -> str:
+    """The best-median arch, ties as :func:`analysis.stats.best_topology` (fewer
+    parameters, then fewer layers, then the smaller width)."""
+    return min(scores, key=lambda a: (-np.median(scores[a]), cells[a]["n_params"], cells[a]["layers"],
+                                      cells[a]["width"]))
+
+
 def _iqr(x: np.ndarray) -> float:
     q1, q3 = np.percentile(x, [25, 75])
     return float(q3 - q1)
@@ -116,11 +123,8 @@ def claims_table(runs: pd.DataFrame, reps: int = REPS) -> pd.DataFrame:
     # 2. Best ANN at 2 or 4 layers, best SNN at 1 layer (Fig. 4, Table 3).
     for net, cells, claimed, text in (("ann", ann, {2, 4}, "Best ANN has 2 or 4 layers"),
                                       ("snn", snn, {1}, "Best SNN has 1 layer")):
-        layers = {a: c["layers"] for a, c in cells.items()}
-
-        def best_depth(scores, layers=layers):
-            arch = max(scores, key=lambda a: (np.median(scores[a]), -layers[a], a))
-            return layers[arch]
+        def best_depth(scores, cells=cells):
+            return cells[_best(scores, cells)]["layers"]
 
         point = best_depth({a: c["scores"] for a, c in cells.items()})
         rng = _rng(f"best-depth/{net}")
@@ -129,7 +133,7 @@ def claims_table(runs: pd.DataFrame, reps: int = REPS) -> pd.DataFrame:
         verdict = ("reproduced" if point in claimed and hits >= LEVEL else
                    "not reproduced" if point not in claimed and hits <= 1 - LEVEL else "inconclusive")
         rows.append(dict(claim=text, paper="Results; Table 3 (ANN 4 layers, SNN 1 layer)",
-                         statistic="layers of the topology with the best median (ties: fewer layers); "
+                         statistic="layers of the topology with the best median (ties: stats.best_topology); "
                                    "bootstrap share of resamples where it has the claimed depth",
                          estimate=f"{point} layers", interval=f"{hits:.0%} of resamples",
                          seeds=_seeds(cells), shown_in="best table (Table 3)", verdict=verdict))
@@ -201,7 +205,7 @@ def claims_table(runs: pd.DataFrame, reps: int = REPS) -> pd.DataFrame:
     # 7. Table 3's two values.
     paper = paper_values()["best"]["cartpole"]
     for net, cells in (("ann", ann), ("snn", snn)):
-        arch = max(cells, key=lambda a: (np.median(cells[a]["scores"]), -cells[a]["layers"], a))
+        arch = _best({a: c["scores"] for a, c in cells.items()}, cells)
         value = paper[net]["score"]
         est, lo, hi = _bootstrap({arch: cells[arch]}, lambda s, arch=arch: float(np.median(s[arch])),
                                  f"table3/{net}", reps)

@@ -17,7 +17,7 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from analysis.load import arch_order, higher_is_better, nets_in, scored
-from analysis.stats import quartiles
+from analysis.stats import best_topology, quartiles
 
 LAYER_COLOURS = {1: "tab:green", 2: "tab:blue", 4: "tab:purple"}
 """Colour per number of hidden layers, as the paper's Figs. 5-7."""
@@ -127,14 +127,9 @@ def tracking_loss_vs_params(runs: pd.DataFrame, task: str = "tracking",
 
 def best_arch(runs: pd.DataFrame, task: str, net: str, layers: int | None = None) -> str | None:
     """The arch of ``net`` on ``task`` (optionally of ``layers`` layers) with the
-    best median score, or None when it has no scored run."""
-    ok = scored(runs[(runs["task"] == task) & (runs["net"] == net)])
-    if layers is not None:
-        ok = ok[ok["layers"] == layers]
-    if ok.empty:
-        return None
-    med = ok.groupby("arch")["score"].median()
-    return med.idxmax() if higher_is_better(task) else med.idxmin()
+    best median score, or None when it has no scored run; ties as
+    :func:`analysis.stats.best_topology`."""
+    return best_topology(runs, task, net, layers)
 
 
 def popsan_comparison(runs: pd.DataFrame, task: str = "ant_v4",

@@ -316,7 +316,10 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
                f"({PERMUTATIONS} permutations, seed {SEED}) that shuffles the 1-layer / "
                "deeper labels within each stratum, against the direction the paper claims for "
                f"that net; its floor is 1/{PERMUTATIONS + 1}. The `claim` row is the "
-               "intersection-union test of both directions (p = the larger p).")
+               "intersection-union test of both directions (p = the larger p). Shuffling labels "
+               "assumes that 1-layer and deeper runs are exchangeable, not only equally good: where "
+               "one side spreads more (ANNs vs SNNs here) it rejects too often, so the claim table "
+               "above, whose verdicts rest on a bootstrap of medians within each cell, is the one to read.")
 
 
 def _runtime(b: _Builder, sweep: Sweep):

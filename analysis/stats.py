@@ -42,15 +42,43 @@ def iqm(x: np.ndarray) -> np.ndarray | float:
     the mean of the middle values after cutting ``floor(n / 4)`` from each end
     (exactly ``scipy.stats.trim_mean(x, 0.25, axis=-1)``, as rliable).
 
-    ``iqm([1, 2, 3, 4, 5, 6, 7, 8]) == 4.5`` (mean of 3, 4, 5, 6). NaN if n = 0.
+    ``iqm([1, 2, 3, 4, 5, 6, 7, 8]) == 4.5`` (mean of 3, 4, 5, 6). NaN if n = 0
+    or if any value is NaN.
     """
-    x = np.sort(np.asarray(x, dtype=float), axis=-1)
+    x = np.asarray(x, dtype=float)
+    missing = np.isnan(x).any(axis=-1)
+    x = np.sort(x, axis=-1)
     n = x.shape[-1]
     if n == 0:
         return np.full(x.shape[:-1], np.nan) if x.ndim > 1 else np.nan
     cut = int(0.25 * n)
-    out = x[..., cut:n - cut].mean(axis=-1)
+    # A NaN is a missing run, not a small one: the IQM of a set holding one is NaN
+    # (np.sort puts NaN last, where the trim would silently drop it).
+    out = np.where(missing, np.nan, x[..., cut:n - cut].mean(axis=-1))
     return float(out) if out.ndim == 0 else out
+
+
+def group_seed(seed: int, *key) -> int:
+    """A group's own resampling stream: ``seed`` plus a hash of its key, so a
+    group's interval does not depend on which other groups are in the table."""
+    return seed + zlib.crc32("/".join(map(str, key)).encode())
+
+
+def best_topology(runs: pd.DataFrame, task: str, net: str, layers: int | None = None) -> str | None:
+    """The one selection rule of "best topology" (Table 3/4, Fig. 8, the claims):
+    the arch of ``net`` on ``task`` (optionally of ``layers`` layers) with the
+    best median score; ties go to fewer parameters, then fewer layers, then the
+    smaller width. None when there is no scored run."""
+    ok = scored(runs[(runs["task"] == task) & (runs["net"] == net)])
+    if layers is not None:
+        ok = ok[ok["layers"] == layers]
+    if ok.empty:
+        return None
+    sign = -1.0 if higher_is_better(task) else 1.0
+    cells = ok.groupby("arch").agg(median=("score", "median"), n_params=("n_params", "median"),
+                                   layers=("layers", "first"), width=("width", "first"))
+    cells["key"] = sign * cells["median"]
+    return cells.sort_values(["key", "n_params", "layers", "width"]).index[0]
 
 
 def probability_of_improvement(x: np.ndarray, y: np.ndarray) -> np.ndarray | float:
@@ -196,8 +224,8 @@ def summary(runs: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFrame
     runs without a score, which the statistics leave out. Columns: ``task, net,
     arch, layers, width, n_params, n, diverged, q1, median, q3, iqm, iqm_low,
     iqm_high``. The bootstrap of
-    each group uses ``seed`` plus the group's index, so groups are independent
-    yet reproducible.
+    each group uses its own stream (:func:`group_seed` of its key), so the same
+    group gets the same interval whatever else the table holds.
     """
     cols = ["task", "net", "arch", "layers", "width", "n_params", "n", "diverged", "q1",
             "median", "q3", "iqm", "iqm_low", "iqm_high"]
@@ -205,10 +233,10 @@ def summary(runs: pd.DataFrame, reps: int = 2000, seed: int = 0) -> pd.DataFrame
     lost = runs[(runs["status"] == "diverged") & ~runs.index.isin(ok.index)]
     lost = lost.groupby(["task", "net", "arch"]).size()
     rows = []
-    for i, ((task, net, arch), g) in enumerate(ok.groupby(["task", "net", "arch"], sort=True)):
+    for (task, net, arch), g in ok.groupby(["task", "net", "arch"], sort=True):
         x = g["score"].to_numpy(float)
         q1, med, q3 = quartiles(x)
-        est, low, high = bootstrap_ci([x], iqm, reps=reps, seed=seed + i)
+        est, low, high = bootstrap_ci([x], iqm, reps=reps, seed=group_seed(seed, task, net, arch))
         rows.append(dict(task=task, net=net, arch=arch, layers=int(g["layers"].iloc[0]),
                          width=int(g["width"].iloc[0]),
                          n_params=float(g["n_params"].median()), n=len(x),
@@ -244,17 +272,18 @@ def improvement_same_topology(
                    key=lambda a: (ok.loc[ok["arch"] == a, "width"].iloc[0],
                                   ok.loc[ok["arch"] == a, "layers"].iloc[0]))
     rows, xs, ys = [], [], []
-    for i, arch in enumerate(archs):
+    for arch in archs:
         x, y = _scores(ok, task, x_net, arch), _scores(ok, task, y_net, arch)
         xs.append(x)
         ys.append(y)
-        est, low, high = bootstrap_ci([x, y], probability_of_improvement, reps=reps, seed=seed + i)
+        est, low, high = bootstrap_ci([x, y], probability_of_improvement, reps=reps,
+                                      seed=group_seed(seed, task, x_net, y_net, arch))
         rows.append(dict(task=task, arch=arch, n_x=len(x), n_y=len(y), poi=est, low=low, high=high))
     if archs:
         k = len(archs)
         est, low, high = bootstrap_ci(
             xs + ys, lambda *s: mean_probability_of_improvement(s[:k], s[k:]),
-            reps=reps, seed=seed + len(archs))
+            reps=reps, seed=group_seed(seed, task, x_net, y_net, "all"))
         rows.append(dict(task=task, arch="all (mean)", n_x=sum(map(len, xs)),
                          n_y=sum(map(len, ys)), poi=est, low=low, high=high))
     return pd.DataFrame(rows, columns=["task", "arch", "n_x", "n_y", "poi", "low", "high"])
@@ -288,12 +317,13 @@ def improvement_matched_params(
     ok = ok.assign(_bin=parameter_bins(ok["n_params"].to_numpy(), per_decade))
     bins = sorted(set(ok.loc[ok["net"] == x_net, "_bin"]) & set(ok.loc[ok["net"] == y_net, "_bin"]))
     rows, xs, ys = [], [], []
-    for i, b in enumerate(bins):
+    for b in bins:
         in_bin = ok[ok["_bin"] == b]
         x, y = _scores(in_bin, task, x_net), _scores(in_bin, task, y_net)
         xs.append(x)
         ys.append(y)
-        est, low, high = bootstrap_ci([x, y], probability_of_improvement, reps=reps, seed=seed + i)
+        est, low, high = bootstrap_ci([x, y], probability_of_improvement, reps=reps,
+                                      seed=group_seed(seed, task, x_net, y_net, "bin", b))
         rows.append(dict(task=task, bin=str(b), bin_low=10 ** (b / per_decade),
                          bin_high=10 ** ((b + 1) / per_decade), n_x=len(x), n_y=len(y),
                          poi=est, low=low, high=high))
@@ -301,7 +331,7 @@ def improvement_matched_params(
         k = len(bins)
         est, low, high = bootstrap_ci(
             xs + ys, lambda *s: mean_probability_of_improvement(s[:k], s[k:]),
-            reps=reps, seed=seed + len(bins))
+            reps=reps, seed=group_seed(seed, task, x_net, y_net, "bins"))
         rows.append(dict(task=task, bin="all (mean)", bin_low=np.nan, bin_high=np.nan,
                          n_x=sum(map(len, xs)), n_y=sum(map(len, ys)), poi=est, low=low, high=high))
     return pd.DataFrame(rows, columns=["task", "bin", "bin_low", "bin_high", "n_x", "n_y",
@@ -364,7 +394,7 @@ def depth_claim_test(runs: pd.DataFrame, permutations: int = 10000, seed: int = 
                     continue
                 alt = EXPECTED_DEPTH.get(net, "shallower")
                 effect, p = depth_permutation_test(
-                    strata, alt, permutations, seed + zlib.crc32(f"{task}/{matched}/{net}".encode()))
+                    strata, alt, permutations, group_seed(seed, task, matched, net))
                 per_net[net] = p
                 rows.append(dict(task=task, matched=matched, net=net, alternative=alt,
                                  strata=len(strata), effect=effect, p=p))

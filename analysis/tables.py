@@ -18,8 +18,8 @@ import pandas as pd
 import yaml
 
 from analysis.figures import popsan_comparison
-from analysis.load import arch_order, higher_is_better, nets_in, scored, tasks_in
-from analysis.stats import summary
+from analysis.load import arch_order, nets_in, scored, tasks_in
+from analysis.stats import best_topology, summary
 
 PAPER_VALUES = Path(__file__).with_name("paper_values.yaml")
 
@@ -88,7 +88,7 @@ def best_table(runs: pd.DataFrame) -> pd.DataFrame:
     for task in tasks_in(scored(runs)):
         for net in nets_in(scored(runs[runs["task"] == task])):
             s = summ[(summ["task"] == task) & (summ["net"] == net)]
-            best = s.loc[s["median"].idxmax() if higher_is_better(task) else s["median"].idxmin()]
+            best = s[s["arch"] == best_topology(runs, task, net)].iloc[0]
             p = paper.get(task, {}).get(net, {})
             rows.append({"task": task, "net": net, "arch": best["arch"], "layers": best["layers"],
                          "n": best["n"], "median": best["median"], "q1": best["q1"],

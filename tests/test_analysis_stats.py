@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 from scipy import stats as sps
 
@@ -173,3 +174,46 @@ def test_loss_task_is_oriented(tmp_path):
     assert (depth["p"] < 0.01).all()
     poi = stats.improvement_same_topology(runs, "tracking", "lsg", "sg", reps=50)
     assert (poi["poi"] == 0.5).all()
+
+
+def test_iqm_of_a_set_with_a_missing_value_is_nan():
+    from analysis.stats import iqm
+
+    assert np.isnan(iqm([1.0, np.nan, 2.0, 3.0]))
+    assert np.isnan(iqm(np.array([[1.0, 2.0, 3.0, 4.0], [1.0, np.nan, 2.0, 3.0]]))[1])
+    assert iqm(np.array([[1.0, 2.0, 3.0, 4.0], [1.0, np.nan, 2.0, 3.0]]))[0] == 2.5
+
+
+def test_a_groups_interval_does_not_depend_on_the_other_groups(tmp_path):
+    from analysis.load import load
+    from analysis.stats import summary
+    try:
+        from .test_analysis_ledger import synthetic_grid, write_ledger
+    except ImportError:
+        from test_analysis_ledger import synthetic_grid, write_ledger
+
+    rows = synthetic_grid("cartpole", topologies=([8], [64]), updates=2)
+    both = summary(load(write_ledger(tmp_path / "both", rows)).runs, reps=300)
+    snn_only = summary(load(write_ledger(tmp_path / "snn", [r for r in rows if r["net"] == "snn"])).runs, reps=300)
+    cols = ["arch", "iqm_low", "iqm_high"]
+    pd.testing.assert_frame_equal(both[both["net"] == "snn"][cols].reset_index(drop=True),
+                                  snn_only[cols].reset_index(drop=True))
+
+
+def test_one_tie_rule_for_best_topology_everywhere(tmp_path):
+    """Equal medians: the smaller network wins, in Table 3 and in Fig. 8's selection alike."""
+    from analysis import figures, tables
+    from analysis.load import load
+    from analysis.stats import best_topology
+    try:
+        from .test_analysis_ledger import synthetic_grid, write_ledger
+    except ImportError:
+        from test_analysis_ledger import synthetic_grid, write_ledger
+
+    rows = synthetic_grid("cartpole", nets=("snn",), topologies=([128], [16], [16, 16]), updates=2)
+    for r in rows:
+        r["score"] = 400.0 + r["seed"]   # every topology ties
+    runs = load(write_ledger(tmp_path, rows)).runs
+    assert best_topology(runs, "cartpole", "snn") == "[16] * 1"
+    assert figures.best_arch(runs, "cartpole", "snn") == "[16] * 1"
+    assert tables.best_table(runs).iloc[0]["arch"] == "[16] * 1"
