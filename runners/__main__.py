@@ -1,6 +1,11 @@
 """One job from the command line, for debugging:
 
     python -m runners task=cartpole net=snn topology=[64] seeds=0,1 ppo.updates=50 checkpoint=policy.pt
+    python -m runners evaluate checkpoint=policy.pt [which=final|best] [envs=N]
+
+The second re-evaluates a saved policy (model and scalers restored): with the
+run's own evaluation envs it prints exactly the run's ``eval_return`` (or
+``eval_return_best``).
 
 Arguments are ``key=value`` over :class:`runners.RunSpec` fields (nested with
 dots); values are parsed as YAML-ish literals (numbers, lists, booleans).
@@ -51,7 +56,29 @@ def _fail(message: str):
     raise SystemExit(2)
 
 
+def evaluate(argv: list[str]) -> int:
+    from .run import evaluate_checkpoint
+
+    opts = dict(a.split("=", 1) for a in argv if "=" in a)
+    unknown = sorted(set(opts) - {"checkpoint", "which", "envs"}) + [a for a in argv if "=" not in a]
+    if unknown or "checkpoint" not in opts:
+        _fail(f"usage: python -m runners evaluate checkpoint=PATH [which=final|best] [envs=N]"
+              f"{f' (unknown: {unknown[0]})' if unknown else ''}")
+    try:
+        returns = evaluate_checkpoint(opts["checkpoint"], opts.get("which", "final"), int(opts.get("envs", 0)))
+    except (OSError, ValueError, KeyError) as e:
+        _fail(str(e))
+    print(json.dumps({"checkpoint": opts["checkpoint"], "which": opts.get("which", "final"),
+                      "eval_return": returns}))
+    return 0
+
+
 def main(argv: list[str]) -> int:
+    if argv and argv[0] == "evaluate":
+        return evaluate(argv[1:])
+    if not argv or argv[0] in ("-h", "--help"):
+        print(__doc__)
+        return 0 if argv else 2
     spec = parse(argv)
     t0 = time.perf_counter()
 

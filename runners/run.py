@@ -97,6 +97,30 @@ def run_group(spec: RunSpec | dict, on_update: Callable[[int, dict], None] | Non
     return records
 
 
+def evaluate_checkpoint(path: str, which: str = "final", eval_envs: int = 0) -> list[float]:
+    """Re-evaluate a checkpoint written by :func:`run_group` (``spec.checkpoint``):
+    model and scalers restored, the same evaluation as the run's. Returns the
+    mean evaluation return per seed; with the run's own env count it equals the
+    recorded ``eval_return`` (``which="best"``: ``eval_return_best``) exactly.
+    ``eval_envs`` > 0 evaluates on that many environments instead."""
+    if which not in ("final", "best"):
+        raise ValueError(f"which: '{which}'; allowed: final, best")
+    saved = torch.load(path, map_location="cpu", weights_only=False)
+    spec = RunSpec.from_dict(saved["spec"])
+    state = saved if which == "final" else saved.get("best")
+    if state is None:
+        raise ValueError(f"{path} holds no best checkpoint (the run had none, or ppo.checkpoint_interval=0)")
+    if eval_envs > 0:
+        spec.ppo.eval_envs = eval_envs
+    device = torch.device(spec.device)
+    env = make_env(spec.task, spec.seeds, 1, device, **spec.task_options)
+    model = build_model(spec.net, len(spec.seeds), env.obs_dim, env.act_dim, spec.topology,
+                        member_generators(spec.seeds, "cpu", salt=2), spec.snn, spec.popsan).to(device)
+    agent = PPO(model, spec.ppo, env.obs_dim, device, member_generators(spec.seeds, device, salt=3))
+    agent.load_state_dicts({part: state[part] for part in ("model", "obs_scaler", "value_scaler")})
+    return _evaluate(agent, spec, device)
+
+
 def _evaluate(agent: PPO, spec: RunSpec, device: torch.device) -> list[float]:
     """Mean evaluation return per member of the agent's current policy, on a
     fresh set of evaluation envs (the same initial states on every call)."""

@@ -101,3 +101,15 @@ def test_value_scaler_can_absorb_the_returns_only():
     assert count == 1 + returns.numel()
     assert mean == pytest.approx(returns.double().sum().item() / count, rel=1e-6)  # prior mean 0, weight 1
     assert stats["values_and_returns"][0] == 1 + 2 * returns.numel()
+
+
+def test_a_saved_checkpoint_re_evaluates_to_the_recorded_returns(tmp_path):
+    """python -m runners evaluate: model and scalers restored, the same evaluation."""
+    from runners.run import evaluate_checkpoint
+
+    path = str(tmp_path / "policy.pt")
+    ppo = PPOConfig(envs=32, rollouts=8, updates=6, learning_epochs=2, checkpoint_interval=16, write_interval=8)
+    recs = run_group(RunSpec(task="cartpole", net="snn", topology=[8], seeds=[0, 1], ppo=ppo, checkpoint=path))
+    assert evaluate_checkpoint(path) == [r["eval_return"] for r in recs]
+    assert evaluate_checkpoint(path, "best") == [r["eval_return_best"] for r in recs]
+    assert len(evaluate_checkpoint(path, eval_envs=4)) == 2
