@@ -125,6 +125,7 @@ def _run_locked(cfg: SweepConfig, argv: list[str], sweep_dir: Path, runs) -> int
     progress.close()
 
     after = ledger.counts(run_ids)
+    failed = ledger.failed_runs(run_ids)
     ledger.close()
     done = after["ok"] + after["diverged"]
     summary = (f"sweep {cfg.name}: {done}/{len(runs)} runs done (ok {after['ok']}, diverged "
@@ -132,7 +133,16 @@ def _run_locked(cfg: SweepConfig, argv: list[str], sweep_dir: Path, runs) -> int
                f"ledger {sweep_dir / FILENAME}")
     log.info(summary)
     print(summary, file=sys.stderr)
+    for run_id, reason in failed[:FAILED_SHOWN]:
+        print(f"  failed {run_id}: {reason or '(no reason recorded)'}", file=sys.stderr)
+    if len(failed) > FAILED_SHOWN:
+        print(f"  ... and {len(failed) - FAILED_SHOWN} more failed runs (sweep.log has every traceback)",
+              file=sys.stderr)
     return finish(cfg, sweep_dir, stopped, complete=done == len(runs), reportable=done > 0, what="sweep")
+
+
+FAILED_SHOWN = 10
+"""Failed runs the closing lines name, each with the first line of its reason."""
 
 
 def finish(cfg: SweepConfig, sweep_dir: Path, stopped: str | None, complete: bool, reportable: bool,

@@ -264,6 +264,13 @@ class Ledger:
         return out
 
 
+    def failed_runs(self, run_ids: Iterable[str]) -> list[tuple[str, str | None]]:
+        """(run_id, reason) of the given runs that failed, in run-id order."""
+        wanted = set(run_ids)
+        rows = self.con.execute("SELECT run_id, reason FROM runs WHERE status = 'failed' ORDER BY run_id")
+        return [(r, reason) for r, reason in rows if r in wanted]
+
+
 def last_line(text: str | None) -> str:
     """The last non-empty line of a traceback: the exception itself."""
     lines = [ln.strip() for ln in (text or "").splitlines() if ln.strip()]

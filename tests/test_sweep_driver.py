@@ -107,10 +107,12 @@ def test_attempt_past_the_time_limit_is_killed_and_retried(tmp_path):
     assert query(tmp_path, "SELECT COUNT(*) FROM attempts WHERE outcome != 'ok'") == [(2,)]
 
 
-def test_raising_job_fails_after_max_attempts_others_complete(tmp_path):
+def test_raising_job_fails_after_max_attempts_others_complete(tmp_path, capsys):
     code = sweep(tmp_path, "max_attempts=2", "+task.options.fail_net=snn", "+task.options.fail_width=8",
                  runner="raising")
     assert code == 1
+    closing = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("  failed ")]
+    assert closing == [f"  failed cartpole.snn.8.s{s}: RuntimeError: deliberate failure in snn [8]" for s in (0, 1)]
     runs = dict(query(tmp_path, "SELECT run_id, status FROM runs"))
     failed = {k for k, v in runs.items() if v == "failed"}
     assert failed == {"cartpole.snn.8.s0", "cartpole.snn.8.s1"}
