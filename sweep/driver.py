@@ -12,12 +12,14 @@ sweep/__main__.py); 130 interrupted (Ctrl-C / SIGTERM).
 from __future__ import annotations
 
 import dataclasses
+import errno
 import json
 import logging
 import os
 import platform
 import signal
 import socket
+import sqlite3
 import sys
 import time
 from collections import deque
@@ -58,9 +60,22 @@ def run(cfg: SweepConfig, argv: list[str]) -> int:
         handler = _log_to(sweep_dir / LOG_FILE)
         try:
             return _run_locked(cfg, argv, sweep_dir, runs)
+        except (sqlite3.OperationalError, OSError) as e:
+            if not disk_full(e):
+                raise
+            log.error("disk full: %s", e)
+            print(f"sweep: the disk holding {sweep_dir} is full ({e}); free some space and rerun the same "
+                  "command: it resumes, and every run finished so far is kept", file=sys.stderr)
+            return 1
         finally:
             log.removeHandler(handler)
             handler.close()
+
+
+def disk_full(e: BaseException) -> bool:
+    """Whether an error means that the disk (or the ledger's size limit) is full."""
+    return (isinstance(e, OSError) and e.errno == errno.ENOSPC) or "disk is full" in str(e) \
+        or "database or disk is full" in str(e)
 
 
 def make_sweep_dir(sweep_dir: Path) -> None:
@@ -289,9 +304,12 @@ def _dispatch(cfg: SweepConfig, ledger: Ledger, jobs: list[Job], sweep_dir: Path
             ex.close()
         ledger.con.rollback()  # a write cut short by the signal must not be half-kept
         now = time.time()
-        for job_id, (attempt_no, _) in inflight.items():
-            ledger.fail_attempt(by_id[job_id], attempt_no, "worker_died",
-                                "the driver stopped before this attempt finished", "", now, final=False)
+        try:
+            for job_id, (attempt_no, _) in inflight.items():
+                ledger.fail_attempt(by_id[job_id], attempt_no, "worker_died",
+                                    "the driver stopped before this attempt finished", "", now, final=False)
+        except sqlite3.Error as e:  # e.g. the disk filled up: the next run's resume closes them instead
+            log.warning("could not record the attempts in flight (%s); the next run closes them", e)
 
 
 def _overdue(ex, clock: dict[str, float], limit: float, answered: set[str]) -> list:

@@ -287,3 +287,27 @@ def test_regrouped_jobs_are_marked_superseded_not_left_pending(tmp_path):
     orphans = query(tmp_path, "SELECT COUNT(*) FROM jobs WHERE status != 'superseded' "
                               "AND job_id NOT IN (SELECT job_id FROM runs)")
     assert orphans == [(0,)]
+
+
+def test_disk_full_is_one_line_that_says_rerun_resumes(tmp_path, capsys, monkeypatch):
+    """SQLite's page limit stands in for a full disk: the same 'database or disk is full'."""
+    from sweep import ledger as ledger_mod
+
+    assert sweep(tmp_path, "seeds=1") == 0   # a first, small sweep fits
+    opened = ledger_mod.Ledger.__init__
+
+    def tiny(self, *args, **kwargs):
+        opened(self, *args, **kwargs)
+        pages = self.con.execute("PRAGMA page_count").fetchone()[0]
+        self.con.execute(f"PRAGMA max_page_count = {pages}")   # no room to grow
+
+    monkeypatch.setattr(ledger_mod.Ledger, "__init__", tiny)
+    capsys.readouterr()
+    code = sweep(tmp_path, "seeds=40")
+    stderr = capsys.readouterr().err
+    assert "Traceback" not in stderr, stderr
+    err = [ln for ln in stderr.splitlines() if ln.startswith("sweep:")]
+    assert code == 1 and len(err) == 1 and "is full" in err[0] and "rerun the same command" in err[0], err
+    monkeypatch.undo()
+    assert sweep(tmp_path, "seeds=40") == 0   # with room again, it resumes and finishes
+    assert query(tmp_path, "SELECT COUNT(*) FROM runs WHERE status = 'ok'") == [(160,)]
