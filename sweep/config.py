@@ -433,18 +433,29 @@ def _one_line(e: BaseException) -> str:
     while e is not None and len(chain) < 10:
         chain.append(e)
         e = e.__cause__ or e.__context__
+    for x in chain:  # a YAML syntax error: its file, line and problem
+        mark = getattr(x, "problem_mark", None)
+        if mark is not None:
+            where = f"{mark.name}:{mark.line + 1}:{mark.column + 1}"
+            return f"{where}: {getattr(x, 'context', None) or ''} {getattr(x, 'problem', '') or ''}".replace("  ", " ").strip()
     texts = [str(x).strip() for x in chain]
+    source = next((m.group(1) for t in texts for m in [re.match(r"In '([^']+)'", t)] if m), "")
     for text in texts:
         m = re.search(r"Could not find '([^/']+)/([^']+)'", text)
         if m:
             return (f"{m.group(1)}: unknown value '{m.group(2)}'; "
                     f"allowed: {', '.join(options(m.group(1)))}")
     texts = [t for t in texts if t and t != "None"] or [type(chain[0]).__name__]
-    for text in texts:  # OmegaConf's ValidationError carries the key as "full_key: ..."
+    for text in reversed(texts):  # OmegaConf's errors carry the key as "full_key: ..."; the innermost says most
         lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
         full_key = next((ln.split(":", 1)[1].strip() for ln in lines if ln.startswith("full_key:")), "")
         if full_key:
-            return _hint(f"{full_key}: {lines[0]}")
+            msg = next((ln for ln in lines if "raised while composing" not in ln and not ln.startswith("In '")),
+                       lines[0])
+            where = f" (in {source}.yaml" + (": an experiment file starts with '# @package _global_'"
+                                              if source.startswith("experiment/") and full_key == "experiment"
+                                              else "") + ")" if source else ""
+            return _hint(f"{full_key}: {msg}{where}")
     first = texts[0].splitlines()[0].strip()
     m = re.match(r"Error merging override (\S+?)=", first)
     if m and len(texts) > 1:

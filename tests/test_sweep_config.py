@@ -175,3 +175,21 @@ def test_python_dash_m_sweep_exit_codes(tmp_path):
                          cwd=tmp_path, env=env, capture_output=True, text=True)
     assert dry.returncode == 0 and "jobs: 1200" in dry.stdout.splitlines()
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("", ["experiment:", "zz.yaml", "# @package _global_"]),                        # empty file
+    ("# @package _global_\ngrid:\n  nets: [ann, snn\n", ["zz.yaml:4:", "flow sequence"]),  # YAML syntax
+    ("# @package _global_\nfoo: 1\n", ["foo:", "zz.yaml"]),                         # unknown key
+])
+def test_a_broken_experiment_file_names_the_file_and_the_problem(text, expected, tmp_path, capsys, monkeypatch):
+    import sweep.config as config
+
+    conf = tmp_path / "conf"
+    shutil.copytree(CONF_DIR, conf)
+    (conf / "experiment" / "zz.yaml").write_text(text)
+    monkeypatch.setattr(config, "CONF_DIR", conf)
+    monkeypatch.chdir(tmp_path)
+    assert main(["+experiment=zz", "dry_run=true"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and all(e in err[0] for e in expected), err
