@@ -26,7 +26,14 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 
 from runners.spec import RESETS, SURROGATES, VALUE_SCALER_UPDATES, check_ranges, within, PopSANConfig, PPOConfig, SNNConfig
 
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+def _conf_dir() -> Path:
+    """conf/ of the checkout, or the copy an installed wheel carries as sweep/conf/."""
+    here = Path(__file__).resolve().parent
+    checkout = here.parent / "conf"
+    return checkout if (checkout / "config.yaml").is_file() else here / "conf"
+
+
+CONF_DIR = _conf_dir()
 """The YAML tree (conf/config.yaml and its groups)."""
 
 GRID_ORDERS = ("rounds", "longest")
