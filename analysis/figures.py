@@ -15,6 +15,8 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 
 from analysis.load import arch_order, higher_is_better, nets_in, scored
 from analysis.stats import best_topology, quartiles
@@ -229,17 +231,36 @@ def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
         med = ok[ok["net"] == net].groupby("arch")["score"].median()
         best = med.sort_values(ascending=not higher_is_better(task)).index[:top]
         ids = set(ok[ok["net"] == net]["run_id"])
+        styles = {}
         for arch in best:
             q = curve_quartiles(c[(c["net"] == net) & (c["arch"] == arch) & c["run_id"].isin(ids)],
                                 metric)
             if q.empty:
                 continue
-            (line,) = ax.plot(q["step"], q["median"], lw=1.5, label=arch)
-            ax.fill_between(q["step"], q["q1"], q["q3"], color=line.get_color(), alpha=0.2)
+            cell = ok[(ok["net"] == net) & (ok["arch"] == arch)]
+            layers = int(cell["layers"].iloc[0])
+            colour = layer_colour(layers)  # the layer colours of Fig. 4-7
+            style = ("-", "--", ":")[styles.setdefault(layers, 0) % 3]
+            styles[layers] += 1
+            ax.plot(q["step"], q["median"], lw=1.5, color=colour, ls=style, label=arch)
+            ax.fill_between(q["step"], q["q1"], q["q3"], color=colour, alpha=0.15)
+            if task != "tracking":  # where the evaluations landed, at the end of training
+                end = float(q["step"].max())
+                ax.plot([end], [cell["eval_return"].median()], "o", color=colour, ms=6, clip_on=False)
+                if cell["eval_return_best"].notna().any():
+                    ax.plot([end], [cell["eval_return_best"].median()], "D", mfc="none", color=colour,
+                            ms=7, clip_on=False)
         ax.set_title(f"{net_title(net)}: best {len(best)} by median")
         ax.set_xlabel("epoch" if task == "tracking" else "update")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    axes[0].set_ylabel(metric.replace("_", " "))
+        handles, labels = ax.get_legend_handles_labels()
+        if task != "tracking":
+            handles += [Line2D([], [], marker="o", ls="", color="k", ms=5),
+                        Line2D([], [], marker="D", ls="", mfc="none", color="k", ms=6)]
+            labels += ["final policy's evaluation (median)", "best checkpoint's evaluation (median)"]
+        ax.legend(handles, labels, fontsize=7)
+    axes[0].set_ylabel("training return: episodes finished in the update" if task != "tracking"
+                       else metric.replace("_", " "))
     fig.suptitle(f"{task_title(task)}: learning curves, median and Q1-Q3 over seeds")
     return fig

@@ -126,8 +126,13 @@ def test_learning_curves(sweep):
     updates = 5
     for ax, net, best in zip(fig.axes, ("ann", "snn"), (["[64] * 4", "[64] * 2"],
                                                        ["[64] * 1", "[64] * 2"])):
-        lines = ax.get_lines()
+        lines = [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
         assert [line.get_label() for line in lines] == best
+        # the layer colours of Fig. 4-7, and each cell's final evaluation marked at the end
+        assert [ln.get_color() for ln in lines] == [figures.layer_colour(TOPO_BY_ARCH[a].__len__()) for a in best]
+        markers = [ln for ln in ax.get_lines() if ln.get_label().startswith("_") and ln.get_marker() == "o"]
+        assert [float(m.get_ydata()[0]) for m in markers] == [
+            float(np.median(base_score(net, TOPO_BY_ARCH[a]) + OFFSETS)) for a in best]
         bands = [c for c in ax.collections if isinstance(c, PolyCollection)]
         assert len(bands) == 2
         for line, band in zip(lines, bands):
