@@ -245,7 +245,7 @@ def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
             ax.plot(q["step"], q["median"], lw=1.5, color=colour, ls=style, label=arch)
             ax.fill_between(q["step"], q["q1"], q["q3"], color=colour, alpha=0.15)
             if task != "tracking":  # where the evaluations landed, at the end of training
-                end = float(q["step"].max())
+                end = float(c.loc[(c["net"] == net) & (c["arch"] == arch), "step"].max())
                 ax.plot([end], [cell["eval_return"].median()], "o", color=colour, ms=6, clip_on=False)
                 if cell["eval_return_best"].notna().any():
                     ax.plot([end], [cell["eval_return_best"].median()], "D", mfc="none", color=colour,
