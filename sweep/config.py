@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import importlib.util
 import inspect
 import shutil
 import os
@@ -313,7 +314,7 @@ def validate(c: SweepConfig) -> None:
             importlib.import_module("ray")
         except ImportError as e:
             raise ConfigError(f"executor: ray is not installed ({e}); allowed here: local, slurm") from e
-    resolve_runner(c.runner)
+    find_runner(c.runner)
     if c.search.enabled:
         _validate_search(c)
 
@@ -343,6 +344,22 @@ def _validate_search(c: SweepConfig) -> None:
         r = list(getattr(s, key))
         if len(r) != 2 or r[0] > r[1] or not ok(*r):
             raise ConfigError(f"search.{key}: {r}; allowed: [low, high], low <= high, {rule}")
+
+
+def find_runner(path: str) -> None:
+    """Check a "module:function" string without running the module's code (for
+    ``--cfg`` and ``dry_run``): its form, and that the module can be found.
+    :func:`resolve_runner` imports it, when jobs are about to run."""
+    mod, sep, fn = path.partition(":")
+    if not sep or not mod or not fn:
+        raise ConfigError(f"runner: '{path}'; allowed: a 'module:function' string, e.g. runners:run_group")
+    try:
+        found = importlib.util.find_spec(mod)
+    except (ImportError, ValueError) as e:  # a parent package that fails to import, or a bad name
+        raise ConfigError(f"runner: cannot find module '{mod}' ({type(e).__name__}: {_one_line(e)})") from e
+    if found is None:
+        raise ConfigError(f"runner: cannot find module '{mod}'; allowed: an importable 'module:function', "
+                          "e.g. runners:run_group")
 
 
 def resolve_runner(path: str):

@@ -26,7 +26,7 @@ from collections import deque
 from pathlib import Path
 
 from sweep import executors, provenance
-from sweep.config import ConfigError, SweepConfig, cores
+from sweep.config import ConfigError, SweepConfig, cores, resolve_runner
 from sweep.expand import Job, expand, grid_runs, seeds_per_job, settings, settings_diff
 from sweep.ledger import FILENAME, Ledger, NotALedger, check_results, existing, last_line
 from sweep.lock import SweepLock
@@ -55,6 +55,7 @@ def run(cfg: SweepConfig, argv: list[str]) -> int:
         _print_plan(cfg, runs, expand(cfg, finished), finished, ledger_path)
         return 0
 
+    resolve_runner(cfg.runner)  # imports it: code execution, only now that jobs will run
     make_sweep_dir(sweep_dir)
     with SweepLock(sweep_dir):
         handler = _log_to(sweep_dir / LOG_FILE)

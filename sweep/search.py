@@ -50,7 +50,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from sweep import driver, executors
-from sweep.config import SearchConfig, SweepConfig
+from sweep.config import SearchConfig, SweepConfig, resolve_runner
 from sweep.expand import Job, Run, job_id, job_spec, run_id
 from sweep.ledger import FILENAME, Ledger, last_line
 from sweep.lock import SweepLock
@@ -336,6 +336,7 @@ def run(cfg: SweepConfig, argv: list[str]) -> int:
     if cfg.dry_run:
         _print_plan(cfg, sweep_dir, study_name)
         return 0
+    resolve_runner(cfg.runner)  # imports it: code execution, only now that jobs will run
     driver.make_sweep_dir(sweep_dir)
     with SweepLock(sweep_dir):
         handler = driver._log_to(sweep_dir / driver.LOG_FILE)

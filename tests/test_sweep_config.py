@@ -193,3 +193,18 @@ def test_a_broken_experiment_file_names_the_file_and_the_problem(text, expected,
     assert main(["+experiment=zz", "dry_run=true"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and all(e in err[0] for e in expected), err
+
+
+def test_runner_module_code_runs_only_when_jobs_run(tmp_path, capsys, monkeypatch):
+    """runner= is code execution (like Hydra's _target_): --cfg and dry_run check
+    that the module exists without importing it."""
+    (tmp_path / "noisy_runner_mod.py").write_text(
+        "import pathlib\npathlib.Path(__file__).with_name('ran').write_text('x')\n"
+        "def run(spec, on_update=None):\n    return []\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    for extra in (["dry_run=true"], ["--cfg"]):
+        assert main(["+experiment=smoke", "runner=noisy_runner_mod:run", *extra]) == 0
+        assert not (tmp_path / "ran").exists()
+    assert main(["+experiment=smoke", "runner=no_such_module_here:run", "dry_run=true"]) == 2
+    assert "runner: cannot find module" in capsys.readouterr().err
