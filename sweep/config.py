@@ -25,6 +25,7 @@ from typing import Any
 
 from omegaconf import MISSING, DictConfig, OmegaConf
 
+from runners.tasks import check_options
 from runners.spec import RESETS, SURROGATES, VALUE_SCALER_UPDATES, check_ranges, within, PopSANConfig, PPOConfig, SNNConfig
 
 def _conf_dir() -> Path:
@@ -37,6 +38,7 @@ def _conf_dir() -> Path:
 CONF_DIR = _conf_dir()
 """The YAML tree (conf/config.yaml and its groups)."""
 
+DEFAULT_RUNNER = "runners:run_group"
 GRID_ORDERS = ("rounds", "longest")
 MAX_SEEDS = 10_000
 """Seeds per cell at most: a typo such as seeds=100000000 is an error, not a
@@ -184,7 +186,7 @@ class SweepConfig:
     """cpu | cuda | cuda:N: where networks and torch environments live."""
     max_attempts: int = within(1, 100, default=3)
     """Attempts per job in one invocation before its runs are marked failed."""
-    runner: str = "runners:run_group"
+    runner: str = DEFAULT_RUNNER
     """The job callable as "module:function": fn(spec: RunSpec, on_update=None) -> list[dict]."""
     dry_run: bool = False
     """Print the number of runs, the grouping and the first jobs; write nothing."""
@@ -252,6 +254,11 @@ def validate(c: SweepConfig) -> None:
     tasks = options("task")
     if c.task.name not in tasks:
         _bad("task.name", repr(c.task.name), tasks)
+    if c.runner == DEFAULT_RUNNER:  # the options are the built-in runner's; a custom one has its own
+        try:
+            check_options(c.task.name, dict(c.task.options))
+        except ValueError as e:
+            raise ConfigError(str(e)) from e
     if not c.grid.nets:
         raise ConfigError(f"grid.nets: empty; allowed: a list of {', '.join(c.task.nets)}")
     for net in c.grid.nets:

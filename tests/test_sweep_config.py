@@ -154,6 +154,8 @@ BAD = [
     (["runner=os:getcwd"], "runner"),
     (["runner=os"], "runner"),
     (["runner=os:sep"], "runner"),
+    (["+task.options.foo=1"], "task.options.foo"),     # each task's options have a schema
+    (["task=ant", "+task.options.max_force=1"], "task.options.max_force"),
 ] + ([(["executor=slurm"], "executor.cluster")] if shutil.which("sbatch") is None else [])  # no Slurm here
 
 
