@@ -17,7 +17,9 @@ import base64
 import dataclasses
 import datetime as dt
 import html
+import io
 import json
+import os
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -55,6 +57,13 @@ class Block:
     png: bytes = b""
 
 
+def _write_atomic(path: Path, data: bytes) -> None:
+    """Write beside, then rename: a report killed mid-write leaves the old file whole."""
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
 def _slug(text: str) -> str:
     return re.sub(r"[^a-z0-9]+", "_", text.lower()).strip("_")
 
@@ -77,7 +86,7 @@ class _Builder:
         (out_dir / "tables").mkdir(parents=True, exist_ok=True)
 
     def write(self, path: Path, text: str):
-        path.write_text(text)
+        _write_atomic(path, text.encode())
         self.written.add(path)
 
     def remove_stale(self):
@@ -108,8 +117,11 @@ class _Builder:
         png_path = self.out_dir / "figures" / f"{name}.png"
         # No dates and fixed SVG ids: the same ledger gives byte-identical files.
         with matplotlib.rc_context({"svg.hashsalt": "analysis"}):
-            fig.savefig(png_path, dpi=PNG_DPI, metadata={"Software": None})
-            fig.savefig(self.out_dir / "figures" / f"{name}.svg", metadata={"Date": None})
+            for path, kwargs in ((png_path, {"dpi": PNG_DPI, "metadata": {"Software": None}}),
+                                 (png_path.with_suffix(".svg"), {"metadata": {"Date": None}})):
+                buf = io.BytesIO()
+                fig.savefig(buf, format=path.suffix[1:], **kwargs)
+                _write_atomic(path, buf.getvalue())
         self.written |= {png_path, png_path.with_suffix(".svg")}
         self.blocks.append(Block("figure", caption, name=name, png=png_path.read_bytes()))
 
@@ -504,7 +516,7 @@ def write_report(sweep_dir: Path | str | Sequence[Path | str],
     _methods(b)
 
     b.remove_stale()
-    (out_dir / "report.md").write_text(_render_md(b.blocks))
+    _write_atomic(out_dir / "report.md", _render_md(b.blocks).encode())
     html_path = out_dir / "report.html"
-    html_path.write_text(_render_html(b.blocks, f"Sweep report: {names}"))
+    _write_atomic(html_path, _render_html(b.blocks, f"Sweep report: {names}").encode())
     return html_path

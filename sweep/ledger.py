@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
 import sqlite3
 import time
 from pathlib import Path
@@ -72,6 +74,18 @@ FINISHED = ("ok", "diverged")
 """Run statuses that are results: a resumed sweep skips these runs."""
 
 
+FAILPOINT_ENV = "SWEEP_FAILPOINT"
+
+
+def failpoint(name: str) -> None:
+    """Crash-test hook: with ``SWEEP_FAILPOINT=name`` in the environment this
+    process kills itself here with SIGKILL, as a power cut or the OOM killer
+    would (tests/test_sweep_crash.py). Points: ledger-created, schema-written,
+    snapshot-copied."""
+    if os.environ.get(FAILPOINT_ENV) == name:
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
 class NotALedger(Exception):
     """A file where the ledger should be that is not one (one-line message)."""
 
@@ -116,10 +130,12 @@ class Ledger:
         # Users may read the file while the sweep runs: wait for their locks.
         self.con = sqlite3.connect(uri, uri=True, timeout=60.0, isolation_level="DEFERRED")
         if not readonly:
+            failpoint("ledger-created")
             sync = "NORMAL" if journal == "wal" else "FULL"
             self.con.execute(f"PRAGMA journal_mode={journal.upper()}")
             self.con.execute(f"PRAGMA synchronous={sync}")
             self.con.executescript(SCHEMA)
+            failpoint("schema-written")
             self._migrate()
             self.con.commit()
 

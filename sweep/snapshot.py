@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 from urllib.parse import quote
 
-from sweep.ledger import FILENAME
+from sweep.ledger import FILENAME, failpoint
 
 
 def _ledger_path(p: Path) -> Path:
@@ -44,7 +44,8 @@ def snapshot(src: Path, dst: Path) -> Path:
     finally:
         target.close()
         source.close()
-    os.replace(tmp, dst)
+    failpoint("snapshot-copied")
+    os.replace(tmp, dst)  # the old snapshot stays whole until the new one is complete
     return dst
 
 
