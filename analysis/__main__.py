@@ -1,5 +1,9 @@
 """``python -m analysis PATH [PATH ...] [--out DIR]``: write the sweep report.
 
+``python -m analysis export PATH [--format csv|parquet] [--out DIR]``: write the
+runs table (``runs.csv``) and the learning curves in long form (``curves.csv``:
+run_id, step, metric, value) for use elsewhere.
+
 PATH is a sweep folder (holding ``ledger.sqlite``) or a ledger file; several
 are combined into one report. The report (``report.html``, ``report.md``,
 ``figures/``, ``tables/``) goes to DIR, default the first PATH's folder.
@@ -13,7 +17,50 @@ from pathlib import Path
 from analysis.report import write_report
 
 
+def export(argv: list[str]) -> int:
+    """The ``export`` subcommand."""
+    from analysis.load import load
+
+    parser = argparse.ArgumentParser(prog="python -m analysis export",
+                                     description="runs and long-form curves of a sweep, as files")
+    parser.add_argument("path", type=Path, metavar="PATH", help="sweep folder or ledger.sqlite")
+    parser.add_argument("--format", choices=("csv", "parquet"), default="csv")
+    parser.add_argument("--out", type=Path, default=None, metavar="DIR",
+                        help="output folder (default: the sweep folder)")
+    args = parser.parse_args(argv)
+    try:
+        sweep = load(args.path)
+    except FileNotFoundError as e:
+        print(f"python -m analysis export: {e}", file=sys.stderr)
+        return 2
+    out = args.out or (args.path if args.path.is_dir() else args.path.parent)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = sweep.runs.assign(topology=sweep.runs["topology"].map(list).map(str))
+    base = ["run_id", "step"]
+    skip = ("sweep", "task", "net", "arch", "layers", "seed", "update", "epoch", *base)  # step says it
+    metrics = [c for c in sweep.curves.columns if c not in skip]
+    curves = sweep.curves.melt(id_vars=base, value_vars=metrics, var_name="metric").dropna(subset=["value"])
+    written = []
+    for name, df in (("runs", runs), ("curves", curves)):
+        path = out / f"{name}.{args.format}"
+        if args.format == "csv":
+            df.to_csv(path, index=False)
+        else:
+            try:
+                df.to_parquet(path, index=False)
+            except ImportError as e:
+                print("python -m analysis export: --format parquet needs pyarrow (not installed); "
+                      "pip install pyarrow, or use --format csv", file=sys.stderr)
+                return 2
+        written.append(path)
+    print(" ".join(map(str, written)))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] == "export":
+        return export(argv[1:])
     parser = argparse.ArgumentParser(prog="python -m analysis", description=__doc__.splitlines()[0])
     parser.add_argument("paths", nargs="+", type=Path, metavar="PATH",
                         help="sweep folder or ledger.sqlite (several are combined)")

@@ -19,16 +19,13 @@ import argparse
 import sys
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from scipy import stats as sps
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
-from scipy import stats as sps  # noqa: E402
-
-from analysis.claims import to_markdown  # noqa: E402
-from analysis.load import arch_order, load  # noqa: E402
+from analysis.claims import to_markdown
+from analysis.load import arch_order, load
 
 THRESHOLD = 450.0
 NEVER_LEARNED = 300.0
@@ -93,7 +90,8 @@ def collapse_table(base: pd.DataFrame, other: pd.DataFrame, names: tuple[str, st
 def collapse_figure(base: pd.DataFrame, other: pd.DataFrame, names: tuple[str, str]):
     """Final evaluation return of every seed, per cell and arm, with the threshold."""
     cells = [a for a in arch_order(base) if a in set(other["arch"])]
-    fig, ax = plt.subplots(figsize=(7, 3.6), constrained_layout=True)
+    fig = Figure(figsize=(7, 3.6), layout="constrained")
+    ax = fig.subplots()
     colours = ("tab:grey", "tab:green")
     rng = np.random.default_rng(0)
     for i, arch in enumerate(cells):

@@ -234,3 +234,19 @@ def test_several_sweeps_in_one_report(tmp_path):
         .with_suffix(".md").read_text()
     assert "# Sweep report: cp, an" in md and "## Cartpole" in md and "## Ant\n" in md
     assert "### Sweep `cp`" in md and "### Sweep `an`" in md
+
+
+def test_export_writes_runs_and_long_form_curves(tmp_path):
+    import pandas as pd
+
+    from analysis.__main__ import main
+
+    d = tmp_path / "s"
+    write_ledger(d, synthetic_grid("cartpole", topologies=([8], [8, 8]), updates=3))
+    assert main(["export", str(d), "--out", str(tmp_path / "x")]) == 0
+    runs = pd.read_csv(tmp_path / "x" / "runs.csv")
+    curves = pd.read_csv(tmp_path / "x" / "curves.csv")
+    assert len(runs) == 20 and {"run_id", "net", "arch", "seed", "eval_return", "eval_return_best"} <= set(runs)
+    assert list(curves.columns) == ["run_id", "step", "metric", "value"]
+    assert set(curves["metric"]) == {"episode_return", "kl"}
+    assert len(curves) == 20 * 3 * 2 and set(curves["run_id"]) == set(runs["run_id"])
