@@ -1,23 +1,11 @@
-"""``python -m sweep +experiment=NAME [key=value ...]``
+"""``python -m sweep +experiment=NAME [key=value ...]``: run, resume or plan a sweep.
 
-Overrides use Hydra's syntax: ``task=ant``, ``seeds=5``,
-``grid.topologies='[[64],[64,64]]'``, ``grid.nets='[ann,snn]'``,
-``snn.decay=0.3``, ``ppo.updates=50``, ``executor=ray``,
-``executor.workers=4``, ``device=cuda``, ``seeds_per_job=4``,
-``max_attempts=2``, ``results_dir=PATH``, ``dry_run=true``, ``report=false``.
-``--cfg`` prints the composed config and exits.
-
-Experiments (conf/experiment/, each a ``# @package _global_`` delta):
-``cartpole_grid``, ``ant_grid``, ``tracking_grid`` (the paper's grids, 30
-topologies x 20 seeds x 2 network types = 1200 runs each); ``quick`` (a
-reduced Cartpole grid for a 2-core CPU, 36 runs, ending in the full report);
-``smoke`` (a few tiny runs, seconds); ``antv4_popsan`` is added by the PopSAN
-issue; ``cartpole_search``, ``ant_search``: an Optuna study over net type,
-depth, width and SNN neuron parameters instead of the grid (sweep/search.py;
-``search.n_trials=N``, ``search.sampler=random``, ``search.pruner=none``).
-
-The sweep folder (``results/NAME``, or ``results_dir``) holds ledger.sqlite
-(docs/ledger.md), sweep.log and the report. The same command again resumes.
+Overrides use Hydra's syntax (``task=ant``, ``seeds=5``,
+``grid.topologies='[[64],[64,64]]'``, ``executor=ray``, ``dry_run=true``);
+``--help`` lists the experiments and every config group's options from
+``conf/``; ``--cfg job [--package KEY]`` prints the composed config. Hydra
+flags sweep does not take (``-m``, ``--info``, ``hydra.*`` settings, ...) are
+one line saying what to use instead.
 
 Hydra's compose API is used rather than ``@hydra.main`` so that nothing is
 written (no outputs/ folder) before the config is valid. Exit codes: 0 all
@@ -42,22 +30,109 @@ os.environ.setdefault("MALLOC_MMAP_THRESHOLD_", str(4 << 30))
 os.environ.setdefault("MALLOC_TRIM_THRESHOLD_", str(4 << 30))
 
 
+UNSUPPORTED = {
+    "-m": "sweep is itself the multirun: list the values in grid.nets / grid.topologies, or run once "
+          "per value with the same results_dir",
+    "--multirun": "sweep is itself the multirun: list the values in grid.nets / grid.topologies, or run "
+                  "once per value with the same results_dir",
+    "--info": "use --help (groups, options, experiments) or --cfg job (the composed config)",
+    "--shell-completion": "not available; --help lists every group and option",
+    "-sc": "not available; --help lists every group and option",
+    "--config-path": "the config tree is the package's conf/; add an experiment there",
+    "-cp": "the config tree is the package's conf/; add an experiment there",
+    "--config-name": "the primary config is conf/config.yaml; choose a delta with +experiment=NAME",
+    "-cn": "the primary config is conf/config.yaml; choose a delta with +experiment=NAME",
+    "--config-dir": "the config tree is the package's conf/; add an experiment there",
+    "-cd": "the config tree is the package's conf/; add an experiment there",
+    "--experimental-rerun": "rerun the same command: the sweep resumes from its ledger",
+    "--hydra-help": "sweep runs without Hydra's runtime; --help describes its command line",
+    "--version": "see pip show sweep",
+    "-c": "use --cfg job",
+}
+"""Hydra command-line flags sweep does not take, with what to use instead."""
+
+
+def usage() -> str:
+    """--help: the command line, every config group with its options, the experiments."""
+    from sweep.config import CONF_DIR, GROUPS, options
+
+    lines = [__doc__.split("\n\n")[0].strip("`"), "",
+             "Usage: python -m sweep +experiment=NAME [key=value ...] [--cfg job [--package KEY]] [--help]",
+             "", "Experiments (+experiment=NAME):"]
+    for name in options("experiment"):
+        text = (CONF_DIR / "experiment" / f"{name}.yaml").read_text().splitlines()
+        first = next((ln.lstrip("# ").strip() for ln in text[1:] if ln.startswith("#") and ln.strip("# ")), "")
+        lines.append(f"  {name:<22} {first}")
+    lines += ["", "Config groups (GROUP=OPTION):"]
+    for group in GROUPS:
+        if group != "experiment":
+            lines.append(f"  {group:<10} {', '.join(options(group))}")
+    lines += ["", "Any field can be overridden (key=value; lists quoted: grid.topologies='[[64],[64,64]]').",
+              "dry_run=true prints the plan and writes nothing. The same command again resumes.",
+              "Exit codes: 0 every run has a result, 1 some failed, 2 bad config or folder in use, 130 interrupted."]
+    return "\n".join(lines)
+
+
+def _cfg_request(argv: list[str]) -> tuple[list[str], str | None, str | None]:
+    """Strip --cfg [job|hydra|all], --resolve, --package KEY (-p) from argv."""
+    rest, which, package, i = [], None, None, 0
+    while i < len(argv):
+        a = argv[i]
+        if a in ("--cfg", "-c"):
+            which = "job"
+            if i + 1 < len(argv) and argv[i + 1] in ("job", "hydra", "all"):
+                which = argv[i + 1]
+                i += 1
+        elif a == "--resolve":
+            pass  # the composed config is always resolved
+        elif a in ("--package", "-p") and i + 1 < len(argv):
+            package = argv[i + 1]
+            i += 1
+        else:
+            rest.append(a)
+        i += 1
+    return rest, which, package
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv):
-        print(__doc__)
+        print(usage())
         return 0
-    show_cfg = "--cfg" in argv
-    argv = [a for a in argv if a != "--cfg"]
+    if not argv:
+        print(usage(), file=sys.stderr)
+        print("\nsweep: no experiment given; the defaults alone are the full 1200-run Cartpole grid: "
+              "say +experiment=cartpole_grid (or another) to run a sweep", file=sys.stderr)
+        return 2
+    argv, which, package = _cfg_request(argv)
+    for a in argv:
+        flag = a.split("=", 1)[0]
+        if flag in UNSUPPORTED and flag != "-c":
+            print(f"sweep: {flag}: not supported; {UNSUPPORTED[flag]}", file=sys.stderr)
+            return 2
+        if a.startswith("-") and not a.startswith("--cfg"):
+            print(f"sweep: {a}: unknown flag; allowed: --help, --cfg [job|all], --resolve, --package KEY",
+                  file=sys.stderr)
+            return 2
+    if which == "hydra":
+        print("sweep: --cfg hydra: not supported; sweep composes without Hydra's runtime config, so there is "
+              "none to show; use --cfg job", file=sys.stderr)
+        return 2
 
     from sweep.config import ConfigError, load
 
     try:
         cfg = load(argv)
-        if show_cfg:
+        if which:
             from omegaconf import OmegaConf
 
-            print(OmegaConf.to_yaml(dataclasses.asdict(cfg)))
+            tree = OmegaConf.create(dataclasses.asdict(cfg))
+            if package:
+                node = OmegaConf.select(tree, package)
+                if node is None:
+                    raise ConfigError(f"--package {package}: no such key in the composed config")
+                tree = node
+            print(OmegaConf.to_yaml(tree) if OmegaConf.is_config(tree) else tree)
             return 0
         from sweep.driver import run
 

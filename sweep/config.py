@@ -415,8 +415,9 @@ def _precheck(overrides: list[str]) -> None:
                               "(quote lists in the shell: grid.topologies='[[64],[64,64]]')") from e
     for o in parsed:
         key = o.key_or_group
-        if key.startswith("hydra"):
-            continue
+        if key.split(".")[0] == "hydra" or key.split(".")[0] == "+hydra":
+            raise ConfigError(f"{key}: not used; sweep runs without Hydra's runtime (no run folder, no job "
+                              "settings); allowed: results_dir=PATH for where everything is written")
         if key in GROUPS and "." not in key:
             if o.is_delete():
                 continue
@@ -497,4 +498,8 @@ def _one_line(e: BaseException) -> str:
 def _hint(msg: str) -> str:
     if "not in struct" in msg:
         msg += " (a new key under a free-form dict needs a leading +, e.g. +task.options.x=1)"
+    if "Ambiguous value" in msg:
+        msg += " (a list needs brackets and quotes: grid.nets='[ann,snn]'; there is no -m multirun)"
+    if "No match in the defaults list" in msg:
+        msg += " (an experiment is added, not replaced: +experiment=NAME)"
     return msg

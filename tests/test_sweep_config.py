@@ -210,3 +210,39 @@ def test_runner_module_code_runs_only_when_jobs_run(tmp_path, capsys, monkeypatc
         assert not (tmp_path / "ran").exists()
     assert main(["+experiment=smoke", "runner=no_such_module_here:run", "dry_run=true"]) == 2
     assert "runner: cannot find module" in capsys.readouterr().err
+
+
+def test_help_lists_every_experiment_and_group_option(capsys):
+    assert main(["--help"]) == 0
+    out = capsys.readouterr().out
+    for name in EXPERIMENTS:
+        assert f"  {name} " in out
+    assert "executor   local, ray, slurm" in out and "task       ant, ant_v4, cartpole, tracking" in out
+
+
+@pytest.mark.parametrize("argv, says", [
+    ([], "no experiment given"),
+    (["--info"], "--info: not supported"),
+    (["-m", "snn.surrogate=rectangular,sigmoid"], "-m: not supported"),
+    (["--multirun"], "--multirun: not supported"),
+    (["--shell-completion"], "not supported"),
+    (["+experiment=smoke", "--cfg", "hydra"], "--cfg hydra: not supported"),
+    (["+experiment=smoke", "hydra.run.dir=/tmp/x"], "hydra.run.dir: not used"),
+    (["+experiment=smoke", "hydra.job.chdir=true"], "hydra.job.chdir: not used"),
+    (["+experiment=smoke", "--frobnicate"], "--frobnicate: unknown flag"),
+    (["grid.nets=ann,snn"], "grid.nets='[ann,snn]'"),
+    (["experiment=smoke"], "+experiment=NAME"),
+])
+def test_hydra_flags_work_or_are_one_line_with_the_alternative(argv, says, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = [ln for ln in capsys.readouterr().err.strip().splitlines() if ln.startswith("sweep:")]
+    assert len(err) == 1 and says in err[0], err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cfg_job_prints_the_composed_config_or_one_package(capsys):
+    assert main(["+experiment=smoke", "--cfg", "job", "--resolve"]) == 0
+    assert "name: smoke" in capsys.readouterr().out
+    assert main(["+experiment=smoke", "--cfg", "job", "--package", "ppo.envs"]) == 0
+    assert capsys.readouterr().out.strip() == "16"
