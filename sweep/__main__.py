@@ -56,7 +56,7 @@ def usage() -> str:
     """--help: the command line, every config group with its options, the experiments."""
     from sweep.config import CONF_DIR, GROUPS, options
 
-    lines = [__doc__.split("\n\n")[0].strip("`"), "",
+    lines = ["sweep: architecture sweeps of spiking and ordinary PPO agents; run, resume or plan one.", "",
              "Usage: python -m sweep +experiment=NAME [key=value ...] [--cfg job [--package KEY]] [--help]",
              "", "Experiments (+experiment=NAME):"]
     for name in options("experiment"):
