@@ -48,7 +48,7 @@ RUN_COLUMNS = (
     "sweep", "run_id", "job_id", "task", "net", "topology", "arch", "layers",
     "width", "n_params", "seed", "status", "reason", "eval_return", "eval_return_best",
     "eval_loss", "score", "score_best", "train_seconds", "eval_seconds", "device", "job_status",
-    "job_error", "finished_at",
+    "job_error", "finished_at", "series",
 )
 
 
@@ -116,6 +116,8 @@ class Sweep:
     attempts: pd.DataFrame = field(default_factory=pd.DataFrame)
     meta: dict[str, dict] = field(default_factory=dict)
     sources: list[Path] = field(default_factory=list)
+    combination: str = ""
+    """How several ledgers were combined (:func:`load`), for the report to say."""
 
 
 def ledger_path(source: Path | str) -> Path:
@@ -204,6 +206,7 @@ def _tidy_runs(raw: pd.DataFrame, jobs: pd.DataFrame, sweep: str) -> pd.DataFram
         runs["job_status"] = None
         runs["job_error"] = None
     runs["sweep"] = sweep
+    runs["series"] = sweep  # one series per ledger until load() combines them
     return runs[list(RUN_COLUMNS) + ["curve"] * ("curve" in runs)]
 
 
@@ -235,9 +238,13 @@ def _curves(runs: pd.DataFrame) -> pd.DataFrame:
 def load(sources: Path | str | Sequence[Path | str]) -> Sweep:
     """Read one or several ledgers (sweep folders or ``.sqlite`` files).
 
-    Runs of several sweeps are concatenated; ``sweep`` names each row's source
-    (the meta ``name``, else the folder name). A run present in two sources is
-    kept twice, once per sweep.
+    ``sweep`` names each row's source (the meta ``name``, else the folder
+    name). Several ledgers are never pooled silently: those made with the same
+    settings (the ``settings`` meta key: everything that makes two runs of a
+    cell comparable) are pooled, a run present in more than one kept once; those
+    with other settings stay separate series. ``runs["series"]`` names each
+    row's series (the sweep names of its group), and ``combination`` says what
+    was done.
     """
     if isinstance(sources, (str, Path)):
         sources = [sources]
@@ -264,11 +271,39 @@ def load(sources: Path | str | Sequence[Path | str]) -> Sweep:
         attempts.append(a.assign(sweep=name) if not a.empty else a)
     runs_df = pd.concat(runs, ignore_index=True) if runs else pd.DataFrame(columns=RUN_COLUMNS)
     curves_df = pd.concat([c for c in curves if not c.empty] or curves[:1], ignore_index=True)
+    runs_df, curves_df, combination = _combine(runs_df, curves_df, meta)
     jobs_df = pd.concat([j for j in jobs if not j.empty] or [pd.DataFrame()], ignore_index=True)
     attempts_df = pd.concat([a for a in attempts if not a.empty] or [pd.DataFrame()],
                             ignore_index=True)
     return Sweep(runs=runs_df, curves=curves_df, jobs=jobs_df, attempts=attempts_df, meta=meta,
-                 sources=paths)
+                 sources=paths, combination=combination)
+
+
+def _combine(runs: pd.DataFrame, curves: pd.DataFrame, meta: dict[str, dict]):
+    """Series by settings, duplicates within a series dropped; (runs, curves, what was done)."""
+    groups: dict[str, list[str]] = {}
+    for name, m in meta.items():
+        groups.setdefault(json.dumps((m or {}).get("settings"), sort_keys=True), []).append(name)
+    label = {name: " + ".join(names) for names in groups.values() for name in names}
+    runs = runs.assign(series=runs["sweep"].map(label)) if not runs.empty else runs.assign(series=None)
+    if len(meta) < 2:
+        return runs, curves, ""
+    # A run id in two ledgers of one series is one run: keep the finished copy, else the first.
+    rank = (~runs["status"].isin(SCORED_STATUSES)).astype(int)
+    keep = runs.assign(_rank=rank).sort_values(["series", "run_id", "_rank"], kind="stable") \
+        .drop_duplicates(["series", "run_id"])
+    dropped = len(runs) - len(keep)
+    runs = keep.drop(columns="_rank").sort_index()
+    if not curves.empty:
+        curves = curves.merge(runs[["run_id", "sweep"]], on=["run_id", "sweep"])
+    if len(groups) == 1:
+        what = (f"{len(meta)} ledgers made with the same settings, pooled"
+                + (f"; {dropped} run(s) present in more than one counted once" if dropped else ""))
+    else:
+        what = (f"{len(meta)} ledgers with {len(groups)} different settings, kept as separate series: "
+                + "; ".join(" + ".join(g) for g in groups.values())
+                + (f" ({dropped} duplicate run(s) within a series counted once)" if dropped else ""))
+    return runs, curves, what
 
 
 def load_runs(sources: Path | str | Sequence[Path | str]) -> pd.DataFrame:

@@ -224,13 +224,13 @@ def has_best_evaluation(sweep: Sweep, task: str) -> bool:
     return task != "tracking" and bool(runs["eval_return_best"].notna().any())
 
 
-def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final"):
+def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final", series: str | None = None):
     """The figures, tables and statistics of one task, judging each run by the
     ``evaluation`` of its final policy or of its best checkpoint."""
     runs = with_evaluation(sweep.runs[sweep.runs["task"] == task], evaluation)
     ok = scored(runs)
-    title = figures.task_title(task)
-    key = task if evaluation == "final" else f"{task}_bestckpt"
+    title = figures.task_title(task) + (f" [{series}]" if series else "")
+    key = (task if evaluation == "final" else f"{task}_bestckpt") + (f"_{_slug(series)}" if series else "")
     if evaluation == "final":
         b.heading(title)
     else:
@@ -503,10 +503,19 @@ def write_report(sweep_dir: Path | str | Sequence[Path | str],
            f"{_time(max(updated)) if updated else '-'}.")
     b.para(rounds_note[0])
     _overview(b, sweep)
-    for task in tasks_in(studied.runs):
-        _task_section(b, studied, task)
-        if has_best_evaluation(studied, task):
-            _task_section(b, studied, task, evaluation="best")
+    if sweep.combination:
+        b.para(f"Combined: {sweep.combination}.")
+    series = list(dict.fromkeys(studied.runs["series"].dropna())) if not studied.runs.empty else []
+    for name in series or [None]:
+        part = studied if len(series) < 2 else dataclasses.replace(
+            studied, runs=studied.runs[studied.runs["series"] == name],
+            curves=studied.curves[studied.curves["sweep"].isin(
+                studied.runs.loc[studied.runs["series"] == name, "sweep"].unique())])
+        tag = name if len(series) > 1 else None
+        for task in tasks_in(part.runs):
+            _task_section(b, part, task, series=tag)
+            if has_best_evaluation(part, task):
+                _task_section(b, part, task, evaluation="best", series=tag)
     trials = search.read_trials(sweep.sources)
     if not trials.empty:  # an Optuna search's ledger (analysis/search.py)
         search.section(b, trials)

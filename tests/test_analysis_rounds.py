@@ -74,3 +74,21 @@ def test_best_checkpoint_section_judges_runs_by_their_best_evaluation(tmp_path):
     first = (d / "report.md").read_bytes()
     report.write_report(d)
     assert (d / "report.md").read_bytes() == first
+
+
+def test_combining_sweeps_pools_only_like_runs_and_counts_a_run_once(tmp_path):
+    rows = synthetic_grid("cartpole", topologies=([8],), updates=2)
+    same = {"settings": {"ppo": {"updates": 3}}}
+    write_ledger(tmp_path / "a", rows, meta={"name": "a", **same})
+    write_ledger(tmp_path / "b", rows[:3], meta={"name": "b", **same})          # 3 runs also in a
+    write_ledger(tmp_path / "c", rows, meta={"name": "c", "settings": {"ppo": {"updates": 6}}})
+    pooled = ld.load([tmp_path / "a", tmp_path / "b"])
+    assert len(pooled.runs) == len(rows) and set(pooled.runs["series"]) == {"a + b"}
+    assert "pooled" in pooled.combination and "3 run(s)" in pooled.combination
+    apart = ld.load([tmp_path / "a", tmp_path / "c"])
+    assert set(apart.runs["series"]) == {"a", "c"} and "separate series" in apart.combination
+    report.write_report([tmp_path / "a", tmp_path / "c"], tmp_path / "out")
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "## Cartpole [a]" in md and "## Cartpole [c]" in md and "kept as separate series" in md
+    summary = (tmp_path / "out" / "tables" / "cartpole_a_summary.tex").read_text()
+    assert " & 5 & " in summary  # 5 seeds per cell, not 10
