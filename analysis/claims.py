@@ -210,11 +210,24 @@ def claims_table(runs: pd.DataFrame, reps: int = REPS) -> pd.DataFrame:
         est, lo, hi = _bootstrap({arch: cells[arch]}, lambda s, arch=arch: float(np.median(s[arch])),
                                  f"table3/{net}", reps)
         inside = lo <= value <= hi
-        rows.append(dict(claim=f"Table 3: best {net.upper()} median {value} ({paper[net]['layers']} layers)",
+        side = "" if inside or not np.isfinite(lo) else (" (ours higher)" if lo > value else " (ours lower)")
+        n_layers = paper[net]["layers"]
+        rows.append(dict(claim=f"Table 3: best {net.upper()} median {value} ({n_layers} layer{'s' * (n_layers != 1)})",
                          paper="Table 3", statistic=f"median of our best {net.upper()} ({arch})",
                          estimate=f"{est:.2f}", interval=f"[{lo:.2f}, {hi:.2f}]", seeds=_seeds({arch: cells[arch]}),
                          shown_in="best table (Table 3)",
-                         verdict="reproduced" if inside else "not reproduced"))
+                         verdict="reproduced" if inside else f"not reproduced{side}"))
+    # 8. Table 2's runtime, beside ours (their GPU, our CPU: a comparison of machines, not a claim).
+    timed = scored(runs).dropna(subset=["train_seconds"])
+    total = paper_values()["runtime"].get("cartpole", {}).get("Total")  # [train, std, eval, std]
+    if not timed.empty and total:
+        rows.append(dict(claim=f"Table 2: {total[0]} s training, {total[2]} s evaluation per run (mean)",
+                         paper="Table 2, Total row (Isaac Gym on a GPU)",
+                         statistic="our mean train_seconds / eval_seconds per run (torch Cartpole on one CPU "
+                                   "thread, two runs side by side on 2 cores; wall time, so a loaded machine inflates it)",
+                         estimate=f"{timed['train_seconds'].mean():.1f} s / {timed['eval_seconds'].mean():.1f} s",
+                         interval="-", seeds=_seeds(ann), shown_in="runtime table (Table 2)",
+                         verdict="not comparable (GPU vs CPU)"))
     out = pd.DataFrame([r for r in rows if r]).rename(columns={"shown_in": "shown in"})
     return out[COLUMNS]
 

@@ -45,7 +45,7 @@ def test_claims_that_hold_by_construction_are_reproduced(tmp_path):
     assert v["ANN performance drops past 128 neurons per layer"] == "reproduced"
     assert v["2- and 4-layer SNNs degrade below 64 neurons per layer"] == "reproduced"
     assert v["At a fixed parameter count SNNs do better with fewer layers"] == "reproduced"
-    assert v["Table 3: best SNN median 489.22 (1 layers)"] == "not reproduced"  # ours ~497, tight
+    assert v["Table 3: best SNN median 489.22 (1 layer)"] == "not reproduced (ours higher)"  # ours ~497, tight
 
 
 def test_claims_that_fail_by_construction_are_not_reproduced(tmp_path):
