@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.ticker import MaxNLocator
+from matplotlib.ticker import MaxNLocator, NullFormatter
 
 from analysis.load import arch_order, higher_is_better, nets_in, scored
 from analysis.stats import best_topology, quartiles
@@ -122,9 +122,21 @@ def score_vs_params(runs: pd.DataFrame, task: str, nets: Sequence[str] | None = 
 
 
 def tracking_loss_vs_params(runs: pd.DataFrame, task: str = "tracking",
-                            nets: Sequence[str] = ("sg", "lsg")) -> Figure:
-    """Paper Fig. 7: validation loss against parameters, SG left, LSG right."""
-    return score_vs_params(runs, task, nets)
+                            nets: Sequence[str] = ("sg", "lsg"),
+                            zero_loss: float | None = None) -> Figure:
+    """Paper Fig. 7: validation loss against parameters, SG left, LSG right,
+    on a log loss axis, with a reference line at ``zero_loss`` (the loss of
+    predicting 0, which the tracking runner records) when given."""
+    fig = score_vs_params(runs, task, nets)
+    for ax in fig.axes:
+        if not ax.has_data():
+            continue
+        ax.set_yscale("log")
+        ax.yaxis.set_minor_formatter(NullFormatter())  # no crowded labels under a decade
+        if zero_loss is not None and np.isfinite(zero_loss):
+            ax.axhline(zero_loss, color="0.4", ls="--", lw=1, label=f"predict 0 ({zero_loss:.2f})")
+            ax.legend(fontsize=7, loc="best")
+    return fig
 
 
 def best_arch(runs: pd.DataFrame, task: str, net: str, layers: int | None = None) -> str | None:

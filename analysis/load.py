@@ -48,7 +48,7 @@ RUN_COLUMNS = (
     "sweep", "run_id", "job_id", "task", "net", "topology", "arch", "layers",
     "width", "n_params", "seed", "status", "reason", "eval_return", "eval_return_best",
     "eval_loss", "score", "score_best", "train_seconds", "eval_seconds", "device", "job_status",
-    "job_error", "finished_at", "series",
+    "job_error", "finished_at", "series", "metrics",
 )
 
 
@@ -205,6 +205,8 @@ def _tidy_runs(raw: pd.DataFrame, jobs: pd.DataFrame, sweep: str) -> pd.DataFram
     else:
         runs["job_status"] = None
         runs["job_error"] = None
+    runs["metrics"] = [(_json(t, {}) if isinstance(t, str) else {}) or {} for t in runs["metrics"]] \
+        if "metrics" in runs else [{} for _ in range(len(runs))]
     runs["sweep"] = sweep
     runs["series"] = sweep  # one series per ledger until load() combines them
     return runs[list(RUN_COLUMNS) + ["curve"] * ("curve" in runs)]

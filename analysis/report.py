@@ -258,8 +258,10 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
              f"{title}: median (dot) and Q1-Q3 (bar) over seeds per architecture"
              f"{_ref(task, 'arch')}.")
     if task == "tracking" and {"sg", "lsg"} & set(nets):
+        zero = [m.get("zero_prediction_loss") for m in ok["metrics"] if isinstance(m, dict)]
+        zero = next((float(z) for z in zero if isinstance(z, (int, float))), None)
         b.figure(figures.tracking_loss_vs_params(runs, task,
-                                                 [n for n in ("sg", "lsg") if n in nets]),
+                                                 [n for n in ("sg", "lsg") if n in nets], zero),
                  f"{key}_loss_vs_params",
                  f"{title}: validation loss against parameters, SG vs LSG"
                  f"{_ref(task, 'params')}.")

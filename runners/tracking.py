@@ -311,6 +311,7 @@ def run_tracking(spec: RunSpec, on_update: Callable[[int, dict], None] | None = 
     device = torch.device(spec.device)
     k = len(spec.seeds)
     train, val = (d.to(device) for d in make_dataset(opts))
+    zero_loss = float(val.double().square().mean())
     model = build_tracking_model(spec, opts).to(device)
     opt = MemberAdam(list(model.parameters()), torch.full((k,), opts.learning_rate, device=device))
     batch_gens = member_generators(spec.seeds, "cpu", salt=BATCH_SALT)
@@ -352,7 +353,9 @@ def run_tracking(spec: RunSpec, on_update: Callable[[int, dict], None] | None = 
     records = []
     for m, seed in enumerate(spec.seeds):
         ok = bool(active[m])
-        metrics: dict[str, Any] = {"members": k, "epochs_done": len(curve["epoch"])}
+        metrics: dict[str, Any] = {"members": k, "epochs_done": len(curve["epoch"]),
+                                   # the loss of predicting 0 everywhere: the level a net must beat
+                                   "zero_prediction_loss": zero_loss}
         if decays is not None:
             metrics.update({f"decay_{i}": float(b) for i, b in enumerate(decays[m].tolist())})
         records.append({

@@ -153,3 +153,12 @@ def test_figures_without_data_do_not_fail(sweep):
                 figures.popsan_boxplots(sweep.runs, "cartpole"),
                 figures.learning_curves(sweep.curves.iloc[:0], sweep.runs, "cartpole")):
         assert isinstance(fig, Figure) and fig.axes[0].texts
+
+
+def test_fig7_log_loss_axis_with_the_predict_zero_reference(sweep):
+    fig = figures.tracking_loss_vs_params(sweep.runs, "tracking", ("sg", "lsg"), zero_loss=3.7)
+    panels = [ax for ax in fig.axes if ax.has_data()]
+    assert panels and all(ax.get_yscale() == "log" for ax in panels)
+    for ax in panels:
+        refs = [ln for ln in ax.get_lines() if list(ln.get_ydata()) == [3.7, 3.7]]
+        assert len(refs) == 1 and "predict 0" in refs[0].get_label()
