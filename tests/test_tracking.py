@@ -163,8 +163,8 @@ def test_record_shape_and_on_update():
         assert r["n_params"] == 27 and r["device"] == "cpu" and r["train_seconds"] > 0
         assert 0 < r["metrics"]["decay_0"] < 1
         # the predict-0 level Fig. 7 draws: the mean square of the validation signals
-        from runners.tracking import TrackingOptions, make_dataset
-        val = make_dataset(TrackingOptions.from_dict(tiny_spec("lsg").task_options))[1]
+        from runners.tracking import make_dataset
+        val = make_dataset(TrackingOptions.from_dict(tiny_spec("lsg")["task_options"]))[1]
         assert r["metrics"]["zero_prediction_loss"] == pytest.approx(float(val.double().square().mean()))
 
 
