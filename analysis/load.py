@@ -48,7 +48,7 @@ RUN_COLUMNS = (
     "sweep", "run_id", "job_id", "task", "net", "topology", "arch", "layers",
     "width", "n_params", "seed", "status", "reason", "eval_return", "eval_return_best",
     "eval_loss", "score", "score_best", "train_seconds", "eval_seconds", "device", "job_status",
-    "job_error", "finished_at", "series", "metrics",
+    "job_error", "finished_at", "variant", "series", "metrics",
 )
 
 
@@ -208,7 +208,10 @@ def _tidy_runs(raw: pd.DataFrame, jobs: pd.DataFrame, sweep: str) -> pd.DataFram
     runs["metrics"] = [(_json(t, {}) if isinstance(t, str) else {}) or {} for t in runs["metrics"]] \
         if "metrics" in runs else [{} for _ in range(len(runs))]
     runs["sweep"] = sweep
-    runs["series"] = sweep  # one series per ledger until load() combines them
+    # The values of the sweep's extra axes (-m KEY=A,B), as "key=value, ...": one series each.
+    runs["variant"] = [", ".join(f"{k}={v}" for k, v in (_json(t, {}) or {}).items())
+                       if isinstance(t, str) else "" for t in runs.get("variant", [None] * len(runs))]
+    runs["series"] = [v or sweep for v in runs["variant"]]  # load() relabels when it combines ledgers
     return runs[list(RUN_COLUMNS) + ["curve"] * ("curve" in runs)]
 
 
@@ -286,10 +289,10 @@ def _combine(runs: pd.DataFrame, curves: pd.DataFrame, meta: dict[str, dict]):
     groups: dict[str, list[str]] = {}
     for name, m in meta.items():
         groups.setdefault(json.dumps((m or {}).get("settings"), sort_keys=True), []).append(name)
-    label = {name: " + ".join(names) for names in groups.values() for name in names}
-    runs = runs.assign(series=runs["sweep"].map(label)) if not runs.empty else runs.assign(series=None)
     if len(meta) < 2:
         return runs, curves, ""
+    label = {name: " + ".join(names) for names in groups.values() for name in names}
+    runs = runs.assign(series=[label[s] + (f", {v}" if v else "") for s, v in zip(runs["sweep"], runs["variant"])])
     # A run id in two ledgers of one series is one run: keep the finished copy, else the first.
     rank = (~runs["status"].isin(SCORED_STATUSES)).astype(int)
     keep = runs.assign(_rank=rank).sort_values(["series", "run_id", "_rank"], kind="stable") \

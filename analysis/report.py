@@ -155,6 +155,15 @@ def _overview(b: _Builder, sweep: Sweep):
         b.table(tables.status_table(runs), "run_status", "Runs by status", digits=0)
 
 
+def _series_part(sweep: Sweep, name: str) -> Sweep:
+    """The runs and curves of one series (a settings group, or one value of an extra axis)."""
+    runs = sweep.runs[sweep.runs["series"] == name]
+    keys = pd.MultiIndex.from_frame(runs[["sweep", "run_id"]])
+    curves = sweep.curves[pd.MultiIndex.from_frame(sweep.curves[["sweep", "run_id"]]).isin(keys)] \
+        if not sweep.curves.empty else sweep.curves
+    return dataclasses.replace(sweep, runs=runs, curves=curves)
+
+
 def _seed_rounds(sweep: Sweep, all_runs: bool) -> tuple[str, int | None]:
     """(what the report says about seed rounds, the rounds to keep or None for all runs)."""
     runs = sweep.runs
@@ -509,10 +518,7 @@ def write_report(sweep_dir: Path | str | Sequence[Path | str],
         b.para(f"Combined: {sweep.combination}.")
     series = list(dict.fromkeys(studied.runs["series"].dropna())) if not studied.runs.empty else []
     for name in series or [None]:
-        part = studied if len(series) < 2 else dataclasses.replace(
-            studied, runs=studied.runs[studied.runs["series"] == name],
-            curves=studied.curves[studied.curves["sweep"].isin(
-                studied.runs.loc[studied.runs["series"] == name, "sweep"].unique())])
+        part = studied if len(series) < 2 else _series_part(studied, name)
         tag = name if len(series) > 1 else None
         for task in tasks_in(part.runs):
             _task_section(b, part, task, series=tag)

@@ -31,10 +31,6 @@ os.environ.setdefault("MALLOC_TRIM_THRESHOLD_", str(4 << 30))
 
 
 UNSUPPORTED = {
-    "-m": "sweep is itself the multirun: list the values in grid.nets / grid.topologies, or run once "
-          "per value with the same results_dir",
-    "--multirun": "sweep is itself the multirun: list the values in grid.nets / grid.topologies, or run "
-                  "once per value with the same results_dir",
     "--info": "use --help (groups, options, experiments) or --cfg job (the composed config)",
     "--shell-completion": "not available; --help lists every group and option",
     "-sc": "not available; --help lists every group and option",
@@ -56,7 +52,7 @@ def usage() -> str:
     """--help: the command line, every config group with its options, the experiments."""
     from sweep.config import CONF_DIR, GROUPS, options
 
-    lines = ["sweep: architecture sweeps of spiking and ordinary PPO agents; run, resume or plan one.", "",
+    lines = ["sweep - architecture sweeps of spiking and ordinary PPO agents: run, resume or plan one.", "",
              "Usage: python -m sweep +experiment=NAME [key=value ...] [--cfg job [--package KEY]] [--help]",
              "", "Experiments (+experiment=NAME):"]
     for name in options("experiment"):
@@ -94,6 +90,46 @@ def _cfg_request(argv: list[str]) -> tuple[list[str], str | None, str | None]:
     return rest, which, package
 
 
+def _axes(argv: list[str]) -> tuple[list[str], dict[str, list[str]] | None]:
+    """-m / --multirun: every override KEY=A,B,... after it is an extra grid
+    axis (Hydra's sweep syntax); the rest of argv is returned as it is."""
+    if not any(a in ("-m", "--multirun") for a in argv):
+        return argv, None
+    rest, axes = [], {}
+    for a in argv:
+        if a in ("-m", "--multirun"):
+            continue
+        key, sep, value = a.partition("=")
+        if sep and "," in value and not value.lstrip().startswith("["):
+            axes[key.lstrip("+")] = [v.strip() for v in value.split(",")]
+        else:
+            rest.append(a)
+    return rest, axes
+
+
+def _typed_axes(argv: list[str], axes: dict[str, list[str]]) -> dict[str, list]:
+    """The axis values as the config types them, each checked as a plain
+    override first (its key, type and range)."""
+    from sweep.config import AXIS_SECTIONS, ConfigError, load
+
+    typed: dict[str, list] = {}
+    for key, values in axes.items():
+        if key.split(".")[0] not in AXIS_SECTIONS or "." not in key:
+            raise ConfigError(f"-m {key}: not a grid axis; allowed: a setting under "
+                              f"{', '.join(s + '.' for s in AXIS_SECTIONS)} (grid.nets and grid.topologies "
+                              "already take lists: grid.nets='[ann,snn]')")
+        typed[key] = []
+        for value in values:
+            cfg = load([*argv, f"{key}={value}"])  # ConfigError names the key and what is allowed
+            node = dataclasses.asdict(cfg)
+            for part in key.split("."):
+                node = node[part]
+            typed[key].append(node)
+        if len(set(map(repr, typed[key]))) != len(typed[key]):
+            raise ConfigError(f"-m {key}: values {values} repeat one another")
+    return typed
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv):
@@ -105,6 +141,7 @@ def main(argv: list[str] | None = None) -> int:
               "say +experiment=cartpole_grid (or another) to run a sweep", file=sys.stderr)
         return 2
     argv, which, package = _cfg_request(argv)
+    argv, axes = _axes(argv)
     for a in argv:
         flag = a.split("=", 1)[0]
         if flag in UNSUPPORTED and flag != "-c":
@@ -123,6 +160,11 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         cfg = load(argv)
+        if axes is not None:
+            from sweep.config import validate
+
+            cfg.axes = {**cfg.axes, **_typed_axes(argv, axes)}
+            validate(cfg)
         if which:
             from omegaconf import OmegaConf
 

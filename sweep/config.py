@@ -40,6 +40,8 @@ CONF_DIR = _conf_dir()
 
 DEFAULT_RUNNER = "runners:run_group"
 GRID_ORDERS = ("rounds", "longest")
+AXIS_SECTIONS = ("ppo", "snn", "popsan")
+"""Where an extra grid axis (-m KEY=A,B) may point: the job spec's setting sections."""
 MAX_SEEDS = 10_000
 """Seeds per cell at most: a typo such as seeds=100000000 is an error, not a
 plan of 10^8 runs per cell that fills the memory before anything runs."""
@@ -194,6 +196,10 @@ class SweepConfig:
     """Write the analysis report into the sweep folder at the end."""
     progress: bool = True
     """Show the progress bar (only on a terminal; a plain line per 10% otherwise)."""
+    axes: dict[str, list[Any]] = field(default_factory=dict)
+    """Extra grid axes: a setting under ppo., snn. or popsan. -> its values; the
+    grid runs once per combination, in one folder and one ledger, each value
+    part of its runs' identity (``python -m sweep -m snn.surrogate=a,b``)."""
     checkpoints: bool = False
     """Save each job's trained members under SWEEP/checkpoints/JOB_ID.pt."""
     ledger_journal: str = "wal"
@@ -290,6 +296,11 @@ def validate(c: SweepConfig) -> None:
                           f"multiple of ppo.rollouts={c.ppo.rollouts} (checkpoints fall right after an update)")
     if c.ppo.value_scaler_update not in VALUE_SCALER_UPDATES:
         _bad("ppo.value_scaler_update", repr(c.ppo.value_scaler_update), VALUE_SCALER_UPDATES)
+    for key, values in c.axes.items():
+        if key.split(".")[0] not in AXIS_SECTIONS or "." not in key:
+            raise ConfigError(f"axes: '{key}'; allowed: a setting under {', '.join(s + '.' for s in AXIS_SECTIONS)}")
+        if not isinstance(values, list) or not values or len(set(map(repr, values))) != len(values):
+            raise ConfigError(f"axes.{key}: {values!r}; allowed: a list of distinct values")
     if c.grid.order not in GRID_ORDERS:
         _bad("grid.order", repr(c.grid.order), GRID_ORDERS)
     if c.snn.surrogate not in SURROGATES:

@@ -27,7 +27,7 @@ from pathlib import Path
 
 from sweep import executors, provenance
 from sweep.config import ConfigError, SweepConfig, cores, resolve_runner
-from sweep.expand import Job, expand, grid_runs, seeds_per_job, settings, settings_diff
+from sweep.expand import Job, expand, grid_runs, seeds_per_job, settings, settings_diff, variants
 from sweep.ledger import FILENAME, Ledger, NotALedger, check_results, existing, last_line
 from sweep.lock import SweepLock
 from sweep.worker import Attempt
@@ -469,6 +469,10 @@ def _print_plan(cfg: SweepConfig, runs, jobs: list[Job], finished: set[str], led
     place = executors.placement(cfg, max(1, len(jobs)))
     print(f"sweep {cfg.name}: task {cfg.task.name}, nets {', '.join(cfg.grid.nets)}, "
           f"{len(cfg.grid.topologies)} topologies, seeds 0..{cfg.seeds - 1}")
+    if cfg.axes:
+        n = len(variants(cfg))
+        print("axes: " + "; ".join(f"{k} in [{', '.join(map(str, v))}]" for k, v in sorted(cfg.axes.items()))
+              + f" -> {n} variants x {len(runs) // n} runs")
     print(f"jobs: {len(runs)}")
     print(f"grouping: {k} seed{'s' * (k != 1)} per job (seeds_per_job={cfg.seeds_per_job or 'auto'}, "
           f"device {cfg.device}) -> {total_jobs} jobs of (task, net, topology)")

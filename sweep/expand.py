@@ -9,6 +9,7 @@ finish (jobs finish whole, and only the last chunk of a group is short).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 from dataclasses import dataclass
 from typing import Any
@@ -24,10 +25,12 @@ class Run:
     net: str
     topology: tuple[int, ...]
     seed: int
+    variant: tuple[tuple[str, Any], ...] = ()
+    """The values of the sweep's extra axes (``axes``), as sorted (key, value) pairs."""
 
     @property
     def run_id(self) -> str:
-        return run_id(self.task, self.net, self.topology, self.seed)
+        return run_id(self.task, self.net, self.topology, self.seed) + variant_label(self.variant, "@")
 
 
 @dataclass
@@ -40,14 +43,16 @@ class Job:
     seeds: list[int]
     spec: dict[str, Any]
     """The plain dict for ``runners.RunSpec.from_dict`` (device/threads set at dispatch)."""
+    variant: tuple[tuple[str, Any], ...] = ()
+    """The values of the sweep's extra axes, already applied to ``spec``."""
 
     @property
     def job_id(self) -> str:
-        return job_id(self.task, self.net, self.topology, self.seeds)
+        return job_id(self.task, self.net, self.topology, self.seeds) + variant_label(self.variant, "@")
 
     @property
     def runs(self) -> list[Run]:
-        return [Run(self.task, self.net, self.topology, s) for s in self.seeds]
+        return [Run(self.task, self.net, self.topology, s, self.variant) for s in self.seeds]
 
     @property
     def cost(self) -> float:
@@ -61,6 +66,17 @@ class Job:
 NET_COST = {"snn": 2.0, "popsan": 3.0, "sg": 2.0, "lsg": 2.0}
 """Per-weight cost relative to an ANN; SNN measured ~2x on this CPU (conf/experiment/quick.yaml).
 Only orders the dispatch; a wrong value costs a longer tail, never a wrong result."""
+
+
+def variant_label(variant, prefix: str = "") -> str:
+    """(("snn.surrogate", "sigmoid"),) -> '@snn.surrogate=sigmoid' with prefix '@'; '' for none."""
+    return prefix + ",".join(f"{k}={v}" for k, v in variant) if variant else ""
+
+
+def variants(cfg: SweepConfig) -> list[tuple[tuple[str, Any], ...]]:
+    """Every combination of the ``axes`` values (keys sorted), or one empty variant."""
+    keys = sorted(cfg.axes)
+    return [tuple(zip(keys, values)) for values in itertools.product(*(cfg.axes[k] for k in keys))] or [()]
 
 
 def topology_label(topology) -> str:
@@ -94,7 +110,8 @@ def seeds_per_job(cfg: SweepConfig) -> int:
 
 def grid_runs(cfg: SweepConfig) -> list[Run]:
     """Every run of the grid, in grid order (net, topology, seed)."""
-    return [Run(cfg.task.name, net, tuple(int(w) for w in topo), seed)
+    return [Run(cfg.task.name, net, tuple(int(w) for w in topo), seed, variant)
+            for variant in variants(cfg)
             for net in cfg.grid.nets for topo in cfg.grid.topologies for seed in range(cfg.seeds)]
 
 
@@ -109,13 +126,16 @@ def expand(cfg: SweepConfig, finished: set[str] = frozenset()) -> list[Job]:
     """
     k = seeds_per_job(cfg)
     jobs = []
-    for net in cfg.grid.nets:
-        for topo in cfg.grid.topologies:
-            topo = tuple(int(w) for w in topo)
-            todo = [s for s in range(cfg.seeds) if run_id(cfg.task.name, net, topo, s) not in finished]
-            for i in range(0, len(todo), k):
-                seeds = todo[i:i + k]
-                jobs.append(Job(cfg.task.name, net, topo, seeds, job_spec(cfg, net, topo, seeds)))
+    for variant in variants(cfg):
+        for net in cfg.grid.nets:
+            for topo in cfg.grid.topologies:
+                topo = tuple(int(w) for w in topo)
+                todo = [s for s in range(cfg.seeds)
+                        if Run(cfg.task.name, net, topo, s, variant).run_id not in finished]
+                for i in range(0, len(todo), k):
+                    seeds = todo[i:i + k]
+                    jobs.append(Job(cfg.task.name, net, topo, seeds,
+                                    job_spec(cfg, net, topo, seeds, variant), variant))
     if cfg.grid.order == "rounds":
         order = sorted(range(len(jobs)), key=lambda i: (min(jobs[i].seeds) // k, -jobs[i].cost, i))
     else:
@@ -123,9 +143,10 @@ def expand(cfg: SweepConfig, finished: set[str] = frozenset()) -> list[Job]:
     return [jobs[i] for i in order]
 
 
-def job_spec(cfg: SweepConfig, net: str, topology, seeds: list[int]) -> dict[str, Any]:
-    """The RunSpec dict of one job; device and threads are filled in at dispatch."""
-    return {
+def job_spec(cfg: SweepConfig, net: str, topology, seeds: list[int], variant=()) -> dict[str, Any]:
+    """The RunSpec dict of one job, with its variant's axis values set; device
+    and threads are filled in at dispatch."""
+    spec = {
         "task": cfg.task.name,
         "net": net,
         "topology": [int(w) for w in topology],
@@ -138,6 +159,13 @@ def job_spec(cfg: SweepConfig, net: str, topology, seeds: list[int]) -> dict[str
         "task_options": dict(cfg.task.options),
         "checkpoint": "",
     }
+    for key, value in variant:
+        *path, leaf = key.split(".")
+        node = spec
+        for part in path:
+            node = node[part]
+        node[leaf] = value
+    return spec
 
 
 def settings(cfg: SweepConfig) -> dict[str, Any]:
@@ -147,6 +175,12 @@ def settings(cfg: SweepConfig) -> dict[str, Any]:
     spec = job_spec(cfg, "", (), [])
     for key in ("net", "topology", "seeds", "device", "threads", "checkpoint"):
         spec.pop(key)
+    for key in cfg.axes:  # an axis varies within the sweep; more values later add runs
+        *path, leaf = key.split(".")
+        node = spec
+        for part in path:
+            node = node[part]
+        node[leaf] = "<axis>"
     spec["runner"] = cfg.runner
     if cfg.search.enabled:  # the study's space and rules; its budget may grow
         spec["search"] = {k: v for k, v in dataclasses.asdict(cfg.search).items() if k != "n_trials"}

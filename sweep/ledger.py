@@ -60,7 +60,7 @@ CREATE TABLE IF NOT EXISTS runs (
     status TEXT NOT NULL DEFAULT 'pending', reason TEXT,
     eval_return REAL, eval_loss REAL, train_seconds REAL, eval_seconds REAL,
     n_params INTEGER, device TEXT, metrics TEXT, curve TEXT, finished_at REAL,
-    eval_return_best REAL
+    eval_return_best REAL, variant TEXT
 );
 CREATE INDEX IF NOT EXISTS runs_cell ON runs (task, net, topology);
 CREATE INDEX IF NOT EXISTS runs_job ON runs (job_id);
@@ -142,8 +142,9 @@ class Ledger:
     def _migrate(self) -> None:
         """Columns added to the documented schema since a ledger was created."""
         have = {row[1] for row in self.con.execute("PRAGMA table_info(runs)")}
-        if "eval_return_best" not in have:
-            self.con.execute("ALTER TABLE runs ADD COLUMN eval_return_best REAL")
+        for column, kind in (("eval_return_best", "REAL"), ("variant", "TEXT")):
+            if column not in have:
+                self.con.execute(f"ALTER TABLE runs ADD COLUMN {column} {kind}")
 
     def close(self) -> None:
         self.con.close()
@@ -171,10 +172,10 @@ class Ledger:
         run now (their unfinished runs point at them). Runs of an earlier, larger
         grid stay as they are."""
         self.con.executemany(
-            "INSERT OR IGNORE INTO runs (run_id, task, net, topology, layers, width, seed) "
-            "VALUES (?, ?, ?, ?, ?, ?, ?)",
+            "INSERT OR IGNORE INTO runs (run_id, task, net, topology, layers, width, seed, variant) "
+            "VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
             [(r.run_id, r.task, r.net, json.dumps(list(r.topology)), len(r.topology),
-              r.topology[0], r.seed) for r in runs])
+              r.topology[0], r.seed, json.dumps(dict(r.variant)) if r.variant else None) for r in runs])
         for job in jobs:
             self.con.execute(
                 "INSERT INTO jobs (job_id, task, net, topology, seeds, spec, status) "

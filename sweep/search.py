@@ -107,7 +107,7 @@ class TrialJob(Job):
 
     @property
     def runs(self) -> list[TrialRun]:
-        return [TrialRun(self.task, self.net, self.topology, s, self.number) for s in self.seeds]
+        return [TrialRun(self.task, self.net, self.topology, s, trial=self.number) for s in self.seeds]
 
 
 def suggest(trial, s: SearchConfig) -> dict[str, Any]:

@@ -223,8 +223,9 @@ def test_help_lists_every_experiment_and_group_option(capsys):
 @pytest.mark.parametrize("argv, says", [
     ([], "no experiment given"),
     (["--info"], "--info: not supported"),
-    (["-m", "snn.surrogate=rectangular,sigmoid"], "-m: not supported"),
-    (["--multirun"], "--multirun: not supported"),
+    (["+experiment=smoke", "-m", "grid.nets=ann,snn"], "-m grid.nets: not a grid axis"),
+    (["+experiment=smoke", "-m", "snn.decay=0.2,1.5"], "snn.decay: 1.5; allowed: within [0, 1)"),
+    (["+experiment=smoke", "-m", "snn.surrogate=sigmoid,triangle"], "snn.surrogate"),
     (["--shell-completion"], "not supported"),
     (["+experiment=smoke", "--cfg", "hydra"], "--cfg hydra: not supported"),
     (["+experiment=smoke", "hydra.run.dir=/tmp/x"], "hydra.run.dir: not used"),

@@ -311,3 +311,26 @@ def test_disk_full_is_one_line_that_says_rerun_resumes(tmp_path, capsys, monkeyp
     monkeypatch.undo()
     assert sweep(tmp_path, "seeds=40") == 0   # with room again, it resumes and finishes
     assert query(tmp_path, "SELECT COUNT(*) FROM runs WHERE status = 'ok'") == [(160,)]
+
+
+def test_multirun_axis_is_one_sweep_with_the_value_in_each_runs_identity(tmp_path, capsys):
+    """-m snn.surrogate=rectangular,sigmoid: one folder, one ledger, each run once per value;
+    the report facets by the value; more values later add runs to the same sweep."""
+    axis = ["-m", "snn.surrogate=rectangular,sigmoid"]
+    assert main([*BASE, f"results_dir={tmp_path / 'sweep'}", "runner=tests.sweep_runners:fake", *axis]) == 0
+    ids = [r for (r,) in query(tmp_path, "SELECT run_id FROM runs ORDER BY run_id")]
+    assert len(ids) == 16 and "cartpole.snn.8.s1@snn.surrogate=sigmoid" in ids
+    specs = query(tmp_path, "SELECT job_id, spec FROM jobs WHERE job_id LIKE 'cartpole.snn.8.s0@%'")
+    assert {j.split("@")[1]: json.loads(sp)["snn"]["surrogate"] for j, sp in specs} == {
+        "snn.surrogate=rectangular": "rectangular", "snn.surrogate=sigmoid": "sigmoid"}
+    variants = {v for (v,) in query(tmp_path, "SELECT DISTINCT variant FROM runs")}
+    assert variants == {'{"snn.surrogate": "rectangular"}', '{"snn.surrogate": "sigmoid"}'}
+    from analysis.report import write_report
+    write_report(tmp_path / "sweep")
+    md = (tmp_path / "sweep" / "report.md").read_text()
+    assert "## Cartpole [snn.surrogate=rectangular]" in md and "## Cartpole [snn.surrogate=sigmoid]" in md
+    # A third value later: the same folder takes it, and only its runs are new.
+    more = ["-m", "snn.surrogate=rectangular,sigmoid,gaussian"]
+    assert main([*BASE, f"results_dir={tmp_path / 'sweep'}", "runner=tests.sweep_runners:fake", *more]) == 0
+    assert query(tmp_path, "SELECT COUNT(*) FROM runs WHERE status = 'ok'") == [(24,)]
+    assert query(tmp_path, "SELECT COUNT(*) FROM attempts") == [(24,)]
