@@ -19,7 +19,8 @@ import sys
 import time
 
 from .run import run_group
-from .spec import RunSpec
+from .spec import RunSpec, check_ranges
+from .tasks import TASKS
 
 
 def _literal(text: str):
@@ -42,13 +43,17 @@ def parse(argv: list[str]) -> RunSpec:
         for p in parents:
             node = node.setdefault(p, {})
         val = _literal(value)
-        if leaf == "seeds":
+        if leaf in ("seeds", "topology") and not parents:
             val = [val] if isinstance(val, int) else list(val)
         node[leaf] = val
     try:
-        return RunSpec.from_dict(tree)
-    except (KeyError, TypeError) as e:
+        spec = RunSpec.from_dict(tree)
+        check_ranges(spec)
+    except (KeyError, TypeError, ValueError) as e:
         _fail(str(e.args[0] if e.args else e))
+    if spec.task not in TASKS:
+        _fail(f"task: unknown value '{spec.task}'; allowed: {', '.join(TASKS)}")
+    return spec
 
 
 def _fail(message: str):

@@ -186,3 +186,20 @@ def test_chunked_minibatches_give_the_same_training(net):
     for whole, chunked in zip(*curves):
         for key in ("policy_loss", "value_loss", "kl", "lr", "episode_return"):
             assert chunked[key] == pytest.approx(whole[key], rel=1e-4, abs=1e-5, nan_ok=True), key
+
+
+@pytest.mark.parametrize("args, says", [
+    (["task=antv4"], "task: unknown value 'antv4'"),
+    (["ppo.discount=3"], "ppo.discount: 3; allowed: within [0, 1]"),
+    (["ppo.env=1"], "unknown key 'ppo.env'"),
+    (["nonsense"], "expected key=value"),
+])
+def test_runners_command_line_errors_are_one_line(args, says):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-m", "runners", *args], cwd=root, capture_output=True, text=True)
+    lines = out.stderr.strip().splitlines()
+    assert out.returncode == 2 and len(lines) == 1 and says in lines[0], out.stderr

@@ -98,6 +98,7 @@ def test_submitit_job_killed_is_retried(tmp_path):
     assert [(a, o) for a, o, _ in rows] == [(1, "worker_died"), (2, "ok")]
 
 
+@pytest.mark.slow  # >= 1 min by construction (the limit); the local executor's twin runs by default
 @pytest.mark.skipif(not HAS_RAY, reason="ray is not installed (pip install ray); it is optional")
 def test_ray_attempt_past_the_time_limit_is_cancelled_and_retried(tmp_path):
     """executor.timeout_min under Ray: the hung task is force-cancelled (its
