@@ -19,7 +19,13 @@ ROOT = Path(__file__).resolve().parents[1]
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("wheel")
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
+    import setuptools
+
+    # This environment's setuptools when it is as new as pyproject's build-system asks
+    # (no download); otherwise pip's isolated build fetches one.
+    isolation = [] if int(setuptools.__version__.split(".")[0]) >= 68 else ["--use-pep517"]
+    no_iso = ["--no-build-isolation"] if not isolation else []
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", *no_iso, *isolation,
                     "-w", str(tmp / "dist"), str(ROOT)], check=True, capture_output=True)
     (wheel,) = (tmp / "dist").glob("sweep-*.whl")
     env_dir = tmp / "venv"
