@@ -103,6 +103,10 @@ class TrackingOptions:
     """Validation signals per forward (bounds memory only)."""
     learn_readout_decay: bool = True
     """LSG: the non-spiking readout's decay is learnable too (a choice)."""
+    lsg_width: str = "tied"
+    """LSG's surrogate width: tied (the LSG paper as we read it: a = 2 v_thr
+    sqrt(1 + beta^2), 1.02 at beta = 0.2) | fixed (snn.width, whatever the
+    learned decay: LSG's own ablation, "trainable decay, fixed width")."""
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "TrackingOptions":
@@ -154,8 +158,9 @@ class TrackingSNN(nn.Module):
     """
 
     def __init__(self, members: int, topology: list[int], gens: list[torch.Generator], cfg: SNNConfig,
-                 learnable_decay: bool = False, learn_readout_decay: bool = True):
+                 learnable_decay: bool = False, learn_readout_decay: bool = True, tied_width: bool = True):
         super().__init__()
+        self.tied_width = tied_width
         if not topology or any(int(w) < 1 for w in topology):
             raise ValueError(f"topology must be a non-empty list of positive widths, got {topology}")
         if cfg.ticks != 1:
@@ -195,8 +200,10 @@ class TrackingSNN(nn.Module):
         if self.decay_logit is None:
             return [LIF(self.cfg, spiking=True)] * n_hidden + [readout]
         beta = torch.sigmoid(self.decay_logit)[:, :, None, None]  # [K, n, 1, 1]
-        lifs = [LIF(dataclasses.replace(self.cfg, decay=beta[:, i], width=lsg_width(beta[:, i], self.cfg.threshold)),
-                    spiking=True) for i in range(n_hidden)]
+        widths = [lsg_width(beta[:, i], self.cfg.threshold) if self.tied_width else self.cfg.width
+                  for i in range(n_hidden)]
+        lifs = [LIF(dataclasses.replace(self.cfg, decay=beta[:, i], width=widths[i]), spiking=True)
+                for i in range(n_hidden)]
         if beta.shape[1] > n_hidden:
             readout = LIF(dataclasses.replace(self.cfg, decay=beta[:, n_hidden]), spiking=False)
         return lifs + [readout]
@@ -240,8 +247,10 @@ def build_tracking_model(spec: RunSpec, opts: TrackingOptions) -> TrackingSNN:
     if spec.net not in NETS:
         raise ValueError(f"unknown tracking net '{spec.net}'; allowed: {', '.join(NETS)}")
     gens = member_generators(spec.seeds, "cpu", salt=INIT_SALT)
+    if opts.lsg_width not in ("tied", "fixed"):
+        raise ValueError(f"task_options.lsg_width: '{opts.lsg_width}'; allowed: tied, fixed")
     return TrackingSNN(len(spec.seeds), spec.topology, gens, spec.snn, learnable_decay=spec.net == "lsg",
-                       learn_readout_decay=opts.learn_readout_decay)
+                       learn_readout_decay=opts.learn_readout_decay, tied_width=opts.lsg_width == "tied")
 
 
 def member_mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

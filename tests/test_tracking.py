@@ -235,3 +235,14 @@ def test_recompute_chunk_gives_the_same_gradients():
         grads.append([p.grad.clone() for p in m.parameters()])
     for a, b in zip(*grads):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+
+
+def test_lsg_with_a_fixed_width_learns_the_decay_but_keeps_snn_width():
+    """task.options.lsg_width=fixed: LSG's own ablation (trainable decay, fixed width)."""
+    tied = build_tracking_model(RunSpec.from_dict(tiny_spec("lsg")), TrackingOptions())
+    fixed = build_tracking_model(RunSpec.from_dict(tiny_spec("lsg", lsg_width="fixed")),
+                                 TrackingOptions(lsg_width="fixed"))
+    w_tied = tied.lifs()[0].cfg.width
+    assert torch.allclose(w_tied, torch.full_like(w_tied, 2 * 0.5 * (1 + 0.2 ** 2) ** 0.5))
+    assert fixed.lifs()[0].cfg.width == 0.5
+    assert fixed.decay_logit is not None and fixed.decay_logit.requires_grad
