@@ -118,7 +118,8 @@ def claims_table(runs: pd.DataFrame, reps: int = REPS) -> pd.DataFrame:
                      estimate=f"{more} of {len(wide)}", interval=f"p = {p:.2g}",
                      seeds=_seeds(ann), shown_in="score_vs_architecture, summary table",
                      verdict="reproduced" if p < 1 - LEVEL else
-                     ("not reproduced" if more <= len(wide) / 2 else "inconclusive")))
+                     ("not reproduced" if more < len(wide) / 2 and sps.binomtest(
+                         more, len(wide), 0.5, alternative="less").pvalue < 1 - LEVEL else "inconclusive")))
 
     # 2. Best ANN at 2 or 4 layers, best SNN at 1 layer (Fig. 4, Table 3).
     for net, cells, claimed, text in (("ann", ann, {2, 4}, "Best ANN has 2 or 4 layers"),
@@ -238,13 +239,15 @@ def claims_both(runs: pd.DataFrame, reps: int = REPS) -> pd.DataFrame:
     best = claims_table(with_evaluation(runs, "best"), reps) if runs["score_best"].notna().any() else None
     if best is None or best.empty:
         return final
-    out = final[["claim", "paper", "statistic"]].copy()
+    # Matched by claim: a claim one evaluation's cells cannot support is missing from that side only.
+    cols = ["estimate", "interval", "verdict"]
+    out = pd.concat([final, best]).drop_duplicates("claim")[["claim", "paper", "statistic", "seeds", "shown in"]]
     for name, t in (("final", final), ("best", best)):
-        for col in ("estimate", "interval", "verdict"):
-            out[f"{col} ({name})"] = t[col].to_numpy()
-    out["seeds"] = final["seeds"]
-    out["shown in"] = final["shown in"]
-    return out
+        out = out.merge(t[["claim", *cols]].rename(columns={c: f"{c} ({name})" for c in cols}),
+                        on="claim", how="left")
+    order = ["claim", "paper", "statistic", *[f"{c} ({n})" for n in ("final", "best") for c in cols],
+             "seeds", "shown in"]
+    return out[order].fillna("-")
 
 
 def to_markdown(df: pd.DataFrame) -> str:

@@ -288,7 +288,10 @@ def _combine(runs: pd.DataFrame, curves: pd.DataFrame, meta: dict[str, dict]):
     """Series by settings, duplicates within a series dropped; (runs, curves, what was done)."""
     groups: dict[str, list[str]] = {}
     for name, m in meta.items():
-        groups.setdefault(json.dumps((m or {}).get("settings"), sort_keys=True), []).append(name)
+        known = (m or {}).get("settings")
+        # A ledger that does not say its settings is comparable to none but itself.
+        key = json.dumps(known, sort_keys=True) if known is not None else f"unknown:{name}"
+        groups.setdefault(key, []).append(name)
     if len(meta) < 2:
         return runs, curves, ""
     label = {name: " + ".join(names) for names in groups.values() for name in names}
@@ -336,7 +339,7 @@ def complete_seed_rounds(runs: pd.DataFrame) -> int:
         return 0
     done = runs["status"].isin(FINISHED_STATUSES)
     rounds = []
-    for _, cell in runs.groupby(["sweep", "task", "net", "arch"]):
+    for _, cell in runs.groupby(["series", "task", "net", "arch"]):  # a series: one value of every axis
         seeds = set(cell.loc[done.loc[cell.index], "seed"].dropna().astype(int))
         n = 0
         while n in seeds:

@@ -18,6 +18,8 @@ import dataclasses
 import datetime as dt
 import html
 import io
+import tempfile
+import zlib
 import json
 import os
 import re
@@ -58,10 +60,16 @@ class Block:
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
-    """Write beside, then rename: a report killed mid-write leaves the old file whole."""
-    tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    """Write beside, then rename: a report killed mid-write leaves the old file
+    whole, and two writers of one folder never rename each other's half file."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def _slug(text: str) -> str:
@@ -239,7 +247,9 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
     runs = with_evaluation(sweep.runs[sweep.runs["task"] == task], evaluation)
     ok = scored(runs)
     title = figures.task_title(task) + (f" [{series}]" if series else "")
-    key = (task if evaluation == "final" else f"{task}_bestckpt") + (f"_{_slug(series)}" if series else "")
+    # The series' own hash too: slugs of 'x=-0.5' and 'x=0.5' (or 1e-05, 1e+05) coincide.
+    key = (task if evaluation == "final" else f"{task}_bestckpt") + \
+        (f"_{_slug(series)}_{zlib.crc32(series.encode()) % 65536:04x}" if series else "")
     if evaluation == "final":
         b.heading(title)
     else:
@@ -283,7 +293,7 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
                  f"{title}: our SNN vs PopSAN, best topology at each depth"
                  f"{_ref(task, 'popsan')}.")
     if evaluation == "final":
-        b.figure(figures.learning_curves(sweep.curves, runs, task), f"{task}_learning_curves",
+        b.figure(figures.learning_curves(sweep.curves, runs, task), f"{key}_learning_curves",
                  f"{title}: learning curves of the best 3 topologies per net, "
                  "median and Q1-Q3 over seeds.")
 

@@ -90,5 +90,5 @@ def test_combining_sweeps_pools_only_like_runs_and_counts_a_run_once(tmp_path):
     report.write_report([tmp_path / "a", tmp_path / "c"], tmp_path / "out")
     md = (tmp_path / "out" / "report.md").read_text()
     assert "## Cartpole [a]" in md and "## Cartpole [c]" in md and "kept as separate series" in md
-    summary = (tmp_path / "out" / "tables" / "cartpole_a_summary.tex").read_text()
+    (summary,) = [p.read_text() for p in (tmp_path / "out" / "tables").glob("cartpole_a_*_summary.tex")]
     assert " & 5 & " in summary  # 5 seeds per cell, not 10
