@@ -25,7 +25,7 @@ import torch
 from .networks import ActorCritic
 from .optim import MemberAdam, kl_adaptive
 from .scaler import RunningScaler
-from .spec import PPOConfig
+from .spec import VALUE_SCALER_UPDATES, PPOConfig
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
@@ -143,7 +143,10 @@ class BestCheckpoint:
 
     NONE = -(2 ** 31)
 
-    def __init__(self, members: int, checkpoint_interval: int, write_interval: int):
+    def __init__(self, members: int, checkpoint_interval: int, write_interval: int, rollouts: int | None = None):
+        if rollouts and checkpoint_interval % rollouts:
+            raise ValueError(f"ppo.checkpoint_interval={checkpoint_interval} must be a multiple of "
+                             f"ppo.rollouts={rollouts} (checkpoints fall right after an update), or 0")
         self.checkpoint_interval, self.write_interval = checkpoint_interval, write_interval
         self.recent = [deque(maxlen=100) for _ in range(members)]
         self.series: list[list[float]] = [[] for _ in range(members)]
@@ -154,9 +157,12 @@ class BestCheckpoint:
         self.timestep = 0
 
     def observe(self, returns: np.ndarray, done: np.ndarray, update: int,
-                snapshot: Callable[[], dict[str, dict[str, torch.Tensor]]]) -> None:
+                snapshot: Callable[[], dict[str, dict[str, torch.Tensor]]],
+                active: np.ndarray | None = None) -> None:
         """Advance over one rollout's steps (returns, done: [T, K, N], from
-        :meth:`EpisodeTracker.take_finished`), after update number ``update``."""
+        :meth:`EpisodeTracker.take_finished`), after update number ``update``.
+        ``active: [K]``: members still training; a diverged member keeps the
+        best checkpoint it had (its episodes since ran on frozen or NaN weights)."""
         improved = np.zeros(len(self.recent), dtype=bool)
         for t in range(returns.shape[0]):
             self.timestep += 1
@@ -168,7 +174,7 @@ class BestCheckpoint:
             if self.checkpoint_interval > 0 and self.timestep % self.checkpoint_interval == 0:
                 for k, series in enumerate(self.series):
                     score = float(np.mean(series)) if series else float(self.NONE)
-                    if score > self.score[k]:
+                    if score > self.score[k] and (active is None or active[k]):
                         self.score[k], self.update[k] = score, update
                         improved[k] = True
             if self.write_interval > 0 and self.timestep % self.write_interval == 0:
@@ -194,6 +200,9 @@ class PPO:
         k = model.members
         self.obs_scaler = RunningScaler(k, obs_dim, device, clip=cfg.scaler_clip)
         self.value_scaler = RunningScaler(k, 1, device, clip=cfg.scaler_clip)
+        if cfg.value_scaler_update not in VALUE_SCALER_UPDATES:
+            raise ValueError(f"ppo.value_scaler_update: '{cfg.value_scaler_update}'; "
+                             f"allowed: {', '.join(VALUE_SCALER_UPDATES)}")
         self.opt = MemberAdam(list(model.parameters()), torch.full((k,), cfg.learning_rate, device=device))
         self.active = torch.ones(k, dtype=torch.bool, device=device)
         self.reasons: list[str | None] = [None] * k
@@ -443,7 +452,8 @@ def train(agent: PPO, env, on_update: Callable[[int, dict], None] | None = None,
         ep_ret, ep_len = tracker.flush()
         finished = tracker.take_finished()
         if best is not None:
-            best.observe(*finished, update=u + 1, snapshot=agent.state_dicts)
+            best.observe(*finished, update=u + 1, snapshot=agent.state_dicts,
+                         active=agent.active.cpu().numpy())
         metrics.update(episode_return=ep_ret, episode_length=ep_len)
         dt = time.perf_counter() - t0
         row = {key: v.tolist() for key, v in metrics.items()}

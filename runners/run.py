@@ -44,7 +44,8 @@ def run_group(spec: RunSpec | dict, on_update: Callable[[int, dict], None] | Non
     agent = PPO(model, cfg, env.obs_dim, device, member_generators(spec.seeds, device, salt=3))
 
     k = len(spec.seeds)
-    best = BestCheckpoint(k, cfg.checkpoint_interval, cfg.write_interval) if cfg.checkpoint_interval > 0 else None
+    best = BestCheckpoint(k, cfg.checkpoint_interval, cfg.write_interval, cfg.rollouts) \
+        if cfg.checkpoint_interval > 0 else None
 
     t0 = time.perf_counter()
     curve = train(agent, env, on_update, best)

@@ -132,6 +132,7 @@ def _typed_axes(argv: list[str], axes: dict[str, list[str]]) -> dict[str, list]:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    command = list(argv)  # as typed, -m included: what the ledger records as the command
     if any(a in ("-h", "--help") for a in argv):
         print(usage())
         return 0
@@ -178,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         from sweep.driver import run
 
-        return run(cfg, argv)
+        return run(cfg, command)
     except ConfigError as e:
         print(f"sweep: {e}", file=sys.stderr)
         return 2

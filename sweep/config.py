@@ -301,6 +301,10 @@ def validate(c: SweepConfig) -> None:
             raise ConfigError(f"axes: '{key}'; allowed: a setting under {', '.join(s + '.' for s in AXIS_SECTIONS)}")
         if not isinstance(values, list) or not values or len(set(map(repr, values))) != len(values):
             raise ConfigError(f"axes.{key}: {values!r}; allowed: a list of distinct values")
+    if c.axes and c.search.enabled:
+        raise ConfigError("axes: a search chooses its own values; allowed: axes on a grid (search.enabled=false)")
+    if c.axes:
+        _validate_variants(c)
     if c.grid.order not in GRID_ORDERS:
         _bad("grid.order", repr(c.grid.order), GRID_ORDERS)
     if c.snn.surrogate not in SURROGATES:
@@ -335,6 +339,32 @@ def validate(c: SweepConfig) -> None:
     find_runner(c.runner)
     if c.search.enabled:
         _validate_search(c)
+
+
+def _validate_variants(c: SweepConfig) -> None:
+    """Every combination of the axes' values is itself a valid config (ranges and
+    the constraints between fields, e.g. ppo.bptt dividing ppo.rollouts)."""
+    import copy
+    import itertools
+
+    keys = sorted(c.axes)
+    for values in itertools.product(*(c.axes[k] for k in keys)):
+        v = copy.deepcopy(c)
+        v.axes = {}
+        for key, value in zip(keys, values):
+            *path, leaf = key.split(".")
+            node = v
+            for part in path:
+                node = getattr(node, part)
+            if not hasattr(node, leaf):
+                raise ConfigError(f"axes: '{key}' is no setting; allowed: a field under "
+                                  f"{', '.join(s + '.' for s in AXIS_SECTIONS)}")
+            setattr(node, leaf, value)
+        try:
+            validate(v)
+        except ConfigError as e:
+            combo = ", ".join(f"{k}={x}" for k, x in zip(keys, values))
+            raise ConfigError(f"{e} (in the axis combination {combo})") from e
 
 
 def _validate_search(c: SweepConfig) -> None:
@@ -510,7 +540,8 @@ def _hint(msg: str) -> str:
     if "not in struct" in msg:
         msg += " (a new key under a free-form dict needs a leading +, e.g. +task.options.x=1)"
     if "Ambiguous value" in msg:
-        msg += " (a list needs brackets and quotes: grid.nets='[ann,snn]'; there is no -m multirun)"
+        msg += (" (a list needs brackets and quotes: grid.nets='[ann,snn]'; for an extra grid axis put -m "
+                "first: -m snn.surrogate=rectangular,sigmoid)")
     if "No match in the defaults list" in msg:
         msg += " (an experiment is added, not replaced: +experiment=NAME)"
     return msg

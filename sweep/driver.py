@@ -157,6 +157,10 @@ def _run_locked(cfg: SweepConfig, argv: list[str], sweep_dir: Path, runs) -> int
     return finish(cfg, sweep_dir, stopped, complete=done == len(runs), reportable=done > 0, what="sweep")
 
 
+STARTUP_GRACE = 600.0
+"""Seconds a local attempt may take to start its runner (worker spawn, imports)
+before its time limit starts counting anyway."""
+
 FAILED_SHOWN = 10
 """Failed runs the closing lines name, each with the first line of its reason."""
 
@@ -242,8 +246,10 @@ def _dispatch(cfg: SweepConfig, ledger: Ledger, jobs: list[Job], sweep_dir: Path
                 ledger.start_attempt(job, attempt.attempt, attempt.spec, worker, started)
                 tries[job.job_id] += 1
                 inflight[job.job_id] = (attempt.attempt, started)
-                if not ex.reports_start:
-                    clock[job.job_id] = started
+                # Until the runner reports its start, the clock allows a generous start-up
+                # on top of the limit (spawn, imports), so a worker hung before its job
+                # starts is stopped too.
+                clock[job.job_id] = started if not ex.reports_start else started + max(limit, STARTUP_GRACE)
                 log.info("start %s attempt %d on %s", job.job_id, attempt.attempt, worker)
                 progress.running(len(inflight))
             events = ex.poll()

@@ -303,6 +303,8 @@ def check_results(job: Job, results: Any) -> None:
     if seeds != sorted(job.seeds):
         raise ValueError(f"runner returned results for seeds {seeds}, expected {sorted(job.seeds)}")
     for r in results:
+        # Added after the first runners were written: a runner without it has no best checkpoint.
+        r.setdefault("eval_return_best", None)
         if set(r) != set(RESULT_KEYS):
             extra, missing = sorted(set(r) - set(RESULT_KEYS)), sorted(set(RESULT_KEYS) - set(r))
             raise ValueError(f"result keys differ from docs/ledger.md: extra {extra}, missing {missing}")

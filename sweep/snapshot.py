@@ -32,6 +32,11 @@ def snapshot(src: Path, dst: Path) -> Path:
     if not src.is_file():
         raise FileNotFoundError(f"no ledger at {src}")
     dst.parent.mkdir(parents=True, exist_ok=True)
+    leftovers = [p for p in (dst.with_name(dst.name + "-wal"), dst.with_name(dst.name + "-shm")) if p.exists()]
+    if leftovers:
+        # SQLite would replay that journal into the new file: a sweep runs there, or one crashed.
+        raise FileExistsError(f"{leftovers[0]} exists beside the destination (a sweep runs there or "
+                              "crashed); stop it or move that folder away first")
     tmp = dst.with_name(dst.name + ".partial")
     tmp.unlink(missing_ok=True)
     source = sqlite3.connect(f"file:{quote(str(src.resolve()))}?mode=ro", uri=True, timeout=60.0)

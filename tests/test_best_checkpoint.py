@@ -113,3 +113,20 @@ def test_a_saved_checkpoint_re_evaluates_to_the_recorded_returns(tmp_path):
     assert evaluate_checkpoint(path) == [r["eval_return"] for r in recs]
     assert evaluate_checkpoint(path, "best") == [r["eval_return_best"] for r in recs]
     assert len(evaluate_checkpoint(path, eval_envs=4)) == 2
+
+
+def test_a_member_that_diverged_keeps_the_best_checkpoint_it_had():
+    best = BestCheckpoint(members=2, checkpoint_interval=2, write_interval=2)
+    ret, done = _stream(2, 2, 1)
+    ret[1], done[1] = 10.0, True
+    best.observe(ret, done, update=1, snapshot=lambda: {"model": {"w": torch.tensor([[1.0], [1.0]])}})
+    ret[1] = 50.0   # better returns for both, but member 1 diverged in this update (NaN weights)
+    best.observe(ret, done, update=2, snapshot=lambda: {"model": {"w": torch.tensor([[2.0], [float("nan")]])}},
+                 active=np.array([True, False]))
+    assert best.update == [2, 1] and best.state["model"]["w"].flatten().tolist() == [2.0, 1.0]
+
+
+def test_checkpoint_interval_must_fall_after_an_update():
+    with pytest.raises(ValueError, match="multiple of ppo.rollouts"):
+        run_group(RunSpec(task="cartpole", net="ann", topology=[4], seeds=[0],
+                          ppo=PPOConfig(envs=8, rollouts=32, updates=1, learning_epochs=1)))

@@ -96,3 +96,16 @@ def test_snapshot_killed_before_it_is_in_place_keeps_the_old_one(tmp_path):
     assert con.execute("SELECT COUNT(*) FROM runs WHERE status = 'ok'").fetchone()[0] == 12
     assert con.execute("PRAGMA journal_mode").fetchone()[0] == "delete"
     con.close()
+
+
+def test_snapshot_restore_refuses_a_folder_with_a_journal_beside_the_ledger(tmp_path):
+    """SQLite would replay a leftover -wal into the restored file."""
+    assert _sweep(tmp_path).returncode == 0
+    dst = tmp_path / "live"
+    dst.mkdir()
+    (dst / "ledger.sqlite-wal").write_bytes(b"left by a crashed driver")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    out = subprocess.run([sys.executable, "-m", "sweep.snapshot", str(tmp_path / "sweep"), str(dst)],
+                         env=env, capture_output=True, text=True)
+    assert out.returncode == 2 and "exists beside the destination" in out.stderr
+    assert not (dst / "ledger.sqlite").exists()
