@@ -527,6 +527,9 @@ def write_report(sweep_dir: Path | str | Sequence[Path | str],
     if sweep.combination:
         b.para(f"Combined: {sweep.combination}.")
     series = list(dict.fromkeys(studied.runs["series"].dropna())) if not studied.runs.empty else []
+    shared = studied.runs.groupby("task")["series"].nunique() if series else pd.Series(dtype=int)
+    if not (shared > 1).any():  # series of different tasks never meet in a cell: one pass
+        series = series[:1]
     for name in series or [None]:
         part = studied if len(series) < 2 else _series_part(studied, name)
         tag = name if len(series) > 1 else None
