@@ -136,7 +136,7 @@ def claims_table(runs: pd.DataFrame, reps: int = REPS) -> pd.DataFrame:
         rows.append(dict(claim=text, paper="Results; Table 3 (ANN 4 layers, SNN 1 layer)",
                          statistic="layers of the topology with the best median (ties: stats.best_topology); "
                                    "bootstrap share of resamples where it has the claimed depth",
-                         estimate=f"{point} layers", interval=f"{hits:.0%} of resamples",
+                         estimate=f"{point} layer{'s' * (point != 1)}", interval=f"{hits:.0%} of resamples",
                          seeds=_seeds(cells), shown_in="best table (Table 3)", verdict=verdict))
 
     # 3. ANN performance drops past 128 neurons per layer (Fig. 4).
