@@ -275,9 +275,15 @@ def main(argv: list[str]) -> int:
     if "--all-runs" not in argv and n:
         runs = first_rounds(runs, n)
     commits = sorted({str((m or {}).get("git_commit") or "-")[:12] for m in sweep.meta.values()})
+    table = claims_both(runs)
+    tally = "; ".join(
+        f"{name}: " + ", ".join(f"{(table[f'verdict ({name})'].str.startswith(v)).sum()} {v}"
+                                for v in ("reproduced", "not reproduced", "inconclusive"))
+        for name in ("final", "best") if f"verdict ({name})" in table)
+    diverged = int((runs["status"] == "diverged").sum())
     block = (f"{BEGIN}\n_Written by `python -m analysis.claims {argv[0]} --update` from the ledger: "
-             f"{n} complete seed rounds ({len(runs)} runs), trained at commit {', '.join(commits)}._\n\n"
-             + to_markdown(claims_both(runs)) + END)
+             f"{n} complete seed rounds ({len(runs)} runs, {diverged} diverged), trained at commit "
+             f"{', '.join(commits)}. Verdicts, {tally}._\n\n" + to_markdown(table) + END)
     if "--update" in argv:
         target = Path(argv[argv.index("--update") + 1])
         text = target.read_text()
