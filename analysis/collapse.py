@@ -25,13 +25,12 @@ from matplotlib.figure import Figure
 from scipy import stats as sps
 
 from analysis.claims import to_markdown
-from analysis.load import arch_order, load
+from analysis.load import EVALUATIONS, arch_order, load
 
 THRESHOLD = 450.0
 NEVER_LEARNED = 300.0
 """A collapsed run whose training return never reached this in any update never
 learned, rather than fell from a solved policy."""
-EVALUATIONS = {"final": "eval_return", "best": "eval_return_best"}
 
 
 def _arm(path: Path) -> tuple[str, pd.DataFrame, pd.Series]:

@@ -93,6 +93,9 @@ class EpisodeTracker:
     length: torch.Tensor
     sums: torch.Tensor | None = None
     """[3, K]: finished episodes' total return, total length and count."""
+    keep_finished: bool = False
+    """Keep each step's finished returns for :meth:`take_finished` (the
+    best-checkpoint rule needs them; nothing else does)."""
     finished: list[tuple[torch.Tensor, torch.Tensor]] = field(default_factory=list)
     """Per step since the last :meth:`take_finished`: (returns [K, N], done [K, N])."""
 
@@ -102,7 +105,8 @@ class EpisodeTracker:
         d = done.to(self.ret.dtype)
         step = torch.stack([(self.ret * d).sum(1), (self.length * d).sum(1), d.sum(1)])
         self.sums = step if self.sums is None else self.sums + step
-        self.finished.append((self.ret.clone(), done))
+        if self.keep_finished:
+            self.finished.append((self.ret.clone(), done))
         self.ret = torch.where(done, torch.zeros_like(self.ret), self.ret)
         self.length = torch.where(done, torch.zeros_like(self.length), self.length)
 
@@ -442,7 +446,7 @@ def train(agent: PPO, env, on_update: Callable[[int, dict], None] | None = None,
     state = agent.model.initial_state(env.envs, agent.device)
     k = env.members
     tracker = EpisodeTracker(torch.zeros(k, env.envs, device=agent.device),
-                             torch.zeros(k, env.envs, device=agent.device))
+                             torch.zeros(k, env.envs, device=agent.device), keep_finished=best is not None)
     curve: dict[str, list] = {key: [] for key in
                               ("update", "episode_return", "episode_length", "policy_loss", "value_loss", "kl", "lr", "sps")}
     for u in range(cfg.updates):
@@ -450,9 +454,8 @@ def train(agent: PPO, env, on_update: Callable[[int, dict], None] | None = None,
         roll, obs, state = agent.collect(env, obs, state, tracker)
         metrics = agent.update(roll, obs, state)
         ep_ret, ep_len = tracker.flush()
-        finished = tracker.take_finished()
         if best is not None:
-            best.observe(*finished, update=u + 1, snapshot=agent.state_dicts,
+            best.observe(*tracker.take_finished(), update=u + 1, snapshot=agent.state_dicts,
                          active=agent.active.cpu().numpy())
         metrics.update(episode_return=ep_ret, episode_length=ep_len)
         dt = time.perf_counter() - t0

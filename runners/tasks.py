@@ -6,6 +6,7 @@ needs no MuJoCo.
 """
 from __future__ import annotations
 
+import dataclasses
 import importlib
 
 RL_TASKS = {
@@ -21,8 +22,6 @@ MUJOCO_OPTIONS = ("max_episode_steps", "backend", "nthread", "dtype", "warp_devi
 
 def option_names(task: str) -> tuple[str, ...]:
     """The ``task.options`` keys (RunSpec.task_options) a task accepts: its schema's fields."""
-    import dataclasses
-
     if task == "cartpole":
         from .envs.cartpole import CartpoleParams
 

@@ -323,9 +323,8 @@ def validate(c: SweepConfig) -> None:
     ex = c.executor
     if ex.name not in EXECUTORS:
         _bad("executor.name", repr(ex.name), EXECUTORS)
-    if not ex.timeout_min >= 0 or (ex.name == "slurm" and ex.timeout_min <= 0):
-        raise ConfigError(f"executor.timeout_min: {ex.timeout_min}; allowed: minutes "
-                          + ("> 0 (Slurm needs a time limit)" if ex.name == "slurm" else ">= 0 (0 = no limit)"))
+    if ex.name == "slurm" and ex.timeout_min <= 0:  # >= 0 is the field's own range
+        raise ConfigError(f"executor.timeout_min: {ex.timeout_min}; allowed: minutes > 0 (Slurm needs a time limit)")
     if ex.name == "slurm" and ex.cluster not in SUBMITIT_CLUSTERS:
         _bad("executor.cluster", repr(ex.cluster), SUBMITIT_CLUSTERS)
     if ex.name == "slurm" and ex.cluster == "slurm" and shutil.which("sbatch") is None:

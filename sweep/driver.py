@@ -75,8 +75,7 @@ def run(cfg: SweepConfig, argv: list[str]) -> int:
 
 def disk_full(e: BaseException) -> bool:
     """Whether an error means that the disk (or the ledger's size limit) is full."""
-    return (isinstance(e, OSError) and e.errno == errno.ENOSPC) or "disk is full" in str(e) \
-        or "database or disk is full" in str(e)
+    return (isinstance(e, OSError) and e.errno == errno.ENOSPC) or "disk is full" in str(e)
 
 
 def make_sweep_dir(sweep_dir: Path) -> None:

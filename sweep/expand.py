@@ -160,12 +160,16 @@ def job_spec(cfg: SweepConfig, net: str, topology, seeds: list[int], variant=())
         "checkpoint": "",
     }
     for key, value in variant:
-        *path, leaf = key.split(".")
-        node = spec
-        for part in path:
-            node = node[part]
-        node[leaf] = value
+        _set_dotted(spec, key, value)
     return spec
+
+
+def _set_dotted(tree: dict[str, Any], key: str, value: Any) -> None:
+    """tree["snn"]["surrogate"] = value for key "snn.surrogate"."""
+    *path, leaf = key.split(".")
+    for part in path:
+        tree = tree[part]
+    tree[leaf] = value
 
 
 def settings(cfg: SweepConfig) -> dict[str, Any]:
@@ -176,11 +180,7 @@ def settings(cfg: SweepConfig) -> dict[str, Any]:
     for key in ("net", "topology", "seeds", "device", "threads", "checkpoint"):
         spec.pop(key)
     for key in cfg.axes:  # an axis varies within the sweep; more values later add runs
-        *path, leaf = key.split(".")
-        node = spec
-        for part in path:
-            node = node[part]
-        node[leaf] = "<axis>"
+        _set_dotted(spec, key, "<axis>")
     spec["runner"] = cfg.runner
     if cfg.search.enabled:  # the study's space and rules; its budget may grow
         spec["search"] = {k: v for k, v in dataclasses.asdict(cfg.search).items() if k != "n_trials"}

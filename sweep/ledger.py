@@ -86,6 +86,13 @@ def failpoint(name: str) -> None:
         os.kill(os.getpid(), signal.SIGKILL)
 
 
+def sqlite_uri(path: Path, readonly: bool = False) -> str:
+    """The SQLite URI of a file, percent-encoded: '?', '#' or '%' in a folder
+    name would otherwise end the path or escape (results_dir=out/q?x once wrote
+    the ledger to out/q)."""
+    return f"file:{quote(str(Path(path).resolve()))}" + ("?mode=ro" if readonly else "")
+
+
 class NotALedger(Exception):
     """A file where the ledger should be that is not one (one-line message)."""
 
@@ -101,7 +108,7 @@ def existing(path: Path) -> bool:
     if not path.is_file():
         raise NotALedger(f"{path} is not a file")
     try:
-        con = sqlite3.connect(f"file:{quote(str(path.resolve()))}?mode=ro", uri=True, timeout=60.0)
+        con = sqlite3.connect(sqlite_uri(path, readonly=True), uri=True, timeout=60.0)
         try:
             tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
             if tables:
@@ -124,9 +131,7 @@ class Ledger:
 
     def __init__(self, path: Path, readonly: bool = False, journal: str = "wal"):
         self.path = Path(path)
-        # Percent-encoded: '?', '#' or '%' in a folder name would otherwise end
-        # the path or escape (results_dir=out/q?x wrote the ledger to out/q).
-        uri = f"file:{quote(str(self.path.resolve()))}" + ("?mode=ro" if readonly else "")
+        uri = sqlite_uri(self.path, readonly)
         # Users may read the file while the sweep runs: wait for their locks.
         self.con = sqlite3.connect(uri, uri=True, timeout=60.0, isolation_level="DEFERRED")
         if not readonly:

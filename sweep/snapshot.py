@@ -17,9 +17,7 @@ import os
 import sqlite3
 import sys
 from pathlib import Path
-from urllib.parse import quote
-
-from sweep.ledger import FILENAME, failpoint
+from sweep.ledger import FILENAME, failpoint, sqlite_uri
 
 
 def _ledger_path(p: Path) -> Path:
@@ -39,7 +37,7 @@ def snapshot(src: Path, dst: Path) -> Path:
                               "crashed); stop it or move that folder away first")
     tmp = dst.with_name(dst.name + ".partial")
     tmp.unlink(missing_ok=True)
-    source = sqlite3.connect(f"file:{quote(str(src.resolve()))}?mode=ro", uri=True, timeout=60.0)
+    source = sqlite3.connect(sqlite_uri(src, readonly=True), uri=True, timeout=60.0)
     target = sqlite3.connect(tmp)
     try:
         source.backup(target)
@@ -63,7 +61,7 @@ def main(argv: list[str]) -> int:
     except (OSError, sqlite3.Error) as e:
         print(f"snapshot: {e}", file=sys.stderr)
         return 2
-    con = sqlite3.connect(f"file:{quote(str(out.resolve()))}?mode=ro", uri=True)
+    con = sqlite3.connect(sqlite_uri(out, readonly=True), uri=True)
     counts = dict(con.execute("SELECT status, COUNT(*) FROM runs GROUP BY status").fetchall())
     con.close()
     print(f"{out}: {out.stat().st_size / 1e6:.2f} MB, runs {counts}")

@@ -89,7 +89,7 @@ def test_value_scaler_can_absorb_the_returns_only():
         env = make_env("cartpole", [0], cfg.envs, "cpu")
         model = build_model("ann", 1, env.obs_dim, env.act_dim, [8], member_generators([0], "cpu", salt=2))
         agent = PPO(model, cfg, env.obs_dim, "cpu", member_generators([0], "cpu", salt=3))
-        tracker = EpisodeTracker(torch.zeros(1, 8), torch.zeros(1, 8))
+        tracker = EpisodeTracker(torch.zeros(1, 8), torch.zeros(1, 8), keep_finished=True)
         obs = env.reset()
         roll, obs, state = agent.collect(env, obs, model.initial_state(8, "cpu"), tracker)
         with torch.no_grad():
