@@ -25,7 +25,8 @@ LAYER_COLOURS = {1: "tab:green", 2: "tab:blue", 4: "tab:purple"}
 """Colour per number of hidden layers, as the paper's Figs. 5-7."""
 OTHER_COLOUR = "tab:gray"
 
-NET_TITLES = {"ann": "ANN", "snn": "SNN", "popsan": "PopSAN", "sg": "SG", "lsg": "LSG"}
+NET_TITLES = {"ann": "ANN", "snn": "SNN", "popsan": "PopSAN", "sg": "SG", "sg_wide": "SG at LSG's width", "lsg": "LSG",
+              "lsg_fixed": "LSG, fixed width"}
 TASK_TITLES = {"cartpole": "Cartpole", "ant": "Ant", "ant_v4": "Ant-v4",
                "tracking": "Multimodal tracking"}
 
@@ -122,9 +123,9 @@ def score_vs_params(runs: pd.DataFrame, task: str, nets: Sequence[str] | None = 
 
 
 def tracking_loss_vs_params(runs: pd.DataFrame, task: str = "tracking",
-                            nets: Sequence[str] = ("sg", "lsg"),
+                            nets: Sequence[str] | None = None,
                             zero_loss: float | None = None) -> Figure:
-    """Paper Fig. 7: validation loss against parameters, SG left, LSG right,
+    """Paper Fig. 7: validation loss against parameters, one panel per net (SG left, LSG right),
     on a log loss axis, with a reference line at ``zero_loss`` (the loss of
     predicting 0, which the tracking runner records) when given."""
     fig = score_vs_params(runs, task, nets)

@@ -37,7 +37,9 @@ from analysis.load import (FINISHED_STATUSES, Sweep, complete_seed_rounds, first
 
 PNG_DPI = 110
 
-COMPARISONS = (("snn", "ann"), ("lsg", "sg"), ("snn", "popsan"))
+COMPARISONS = (("snn", "ann"), ("lsg", "sg"), ("snn", "popsan"),
+               # the tracking ablation, one change per step (runners/tracking.py)
+               ("sg_wide", "sg"), ("lsg_fixed", "sg_wide"), ("lsg", "lsg_fixed"))
 """(x, y) net pairs for the probability that x beats y, where both are present."""
 
 BOOTSTRAP_REPS = 2000
@@ -276,13 +278,12 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
     b.figure(figures.score_vs_architecture(runs, task), f"{key}_score_vs_architecture",
              f"{title}: median (dot) and Q1-Q3 (bar) over seeds per architecture"
              f"{_ref(task, 'arch')}.")
-    if task == "tracking" and {"sg", "lsg"} & set(nets):
+    if task == "tracking":
         zero = [m.get("zero_prediction_loss") for m in ok["metrics"] if isinstance(m, dict)]
         zero = next((float(z) for z in zero if isinstance(z, (int, float))), None)
-        b.figure(figures.tracking_loss_vs_params(runs, task,
-                                                 [n for n in ("sg", "lsg") if n in nets], zero),
+        b.figure(figures.tracking_loss_vs_params(runs, task, nets, zero),
                  f"{key}_loss_vs_params",
-                 f"{title}: validation loss against parameters, SG vs LSG"
+                 f"{title}: validation loss against parameters, one panel per arm"
                  f"{_ref(task, 'params')}.")
     else:
         b.figure(figures.score_vs_params(runs, task), f"{key}_score_vs_params",
@@ -301,6 +302,12 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
     best = tables.best_table(runs)
     b.table(best.drop(columns=["task"]), f"{key}_best", f"{title}: best topology per net by "
             f"median{_ref(task, 'best')}", digits={"n": 0, "layers": 0})
+    learned = tables.learned_surrogate_table(runs, task) if task == "tracking" else pd.DataFrame()
+    if not learned.empty:
+        b.table(learned, f"{key}_learned_surrogate",
+                f"{title}: learned decay beta and surrogate width per layer, median over seeds "
+                "(started at snn.decay and 2 v_thr sqrt(1 + beta^2); the last decay is the readout's)",
+                digits={"n": 0})
     if {"snn", "popsan"} <= set(nets):
         b.table(tables.popsan_table(runs, task), f"{key}_popsan_ratio",
                 f"{title}: median ratio of our SNN to PopSAN{_ref(task, 'popsan')}",

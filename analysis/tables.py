@@ -124,6 +124,27 @@ def popsan_table(runs: pd.DataFrame, task: str = "ant_v4") -> pd.DataFrame:
     return pd.concat([best, pd.DataFrame(rows)], ignore_index=True).reindex(columns=cols)
 
 
+def learned_surrogate_table(runs: pd.DataFrame, task: str = "tracking") -> pd.DataFrame:
+    """What the learned-decay arms (LSG, LSG with a fixed width) learned: per
+    (net, topology) the median over seeds of each layer's final decay beta and
+    surrogate width (metrics ``decay_i``, ``width_i`` of runners/tracking.py;
+    the last decay is the readout's). Columns: ``net, arch, n, decay_0...,
+    width_0...``; empty when no run recorded them."""
+    ok = scored(runs[runs["task"] == task])
+    rows = []
+    for (net, arch), g in ok.groupby(["net", "arch"], sort=False):
+        metrics = pd.DataFrame([m if isinstance(m, dict) else {} for m in g["metrics"]])
+        learned = sorted((c for c in metrics if c.startswith(("decay_", "width_"))),
+                         key=lambda c: (c.split("_")[0], int(c.split("_")[1])))
+        if learned:
+            rows.append({"net": net, "arch": arch, "n": len(g), **metrics[learned].median().to_dict()})
+    table = pd.DataFrame(rows)
+    if table.empty:
+        return table
+    keyed = [c for c in table if c not in ("net", "arch", "n")]
+    return table[["net", "arch", "n", *sorted(keyed, key=lambda c: (c.split("_")[0], int(c.split("_")[1])))]]
+
+
 def status_table(runs: pd.DataFrame) -> pd.DataFrame:
     """Runs per task and net by status (``ok, diverged, failed, pending`` and any
     other), with a total column."""

@@ -23,6 +23,8 @@ Training methods (``spec.net``):
 
 - ``sg``: the fixed surrogate of ``spec.snn`` (Table 1: rectangular, width 0.5,
   decay 0.2, threshold 0.5).
+- ``sg_wide``: SG at LSG's starting width, a = 2 v_thr sqrt(1 + snn.decay^2)
+  (1.02 at Table 1's values): the arm that separates the width from learning.
 - ``lsg``: OUR READING of Lian et al., IJCAI 2023, "Learnable Surrogate
   Gradient for Direct Training Spiking Neural Networks" (SPEC §4; the public
   abstract says the SG width should follow the membrane-potential
@@ -36,6 +38,11 @@ Training methods (``spec.net``):
   learns only through the membrane dynamics, and the width follows. The
   non-spiking readout's decay is learnable too (``learn_readout_decay``, a
   choice: it is a layer with a decay; it has no surrogate).
+- ``lsg_fixed``: LSG's decays, the width frozen at LSG's starting value
+  (1.02): LSG's own ablation, "trainable decay, fixed width".
+
+sg -> sg_wide changes only the width, sg_wide -> lsg_fixed only makes the
+decays learnable, lsg_fixed -> lsg only lets the width follow them.
 
 Layer-major evaluation: a feed-forward SNN's layer l at time t depends only on
 layer l-1 at time t and on its own past, so each layer is run over the whole
@@ -61,7 +68,8 @@ from .optim import MemberAdam
 from .run import _finite_or_none, _sync
 from .spec import RunSpec, SNNConfig, _from_dict
 
-NETS = ("sg", "lsg")
+NETS = ("sg", "sg_wide", "lsg", "lsg_fixed")
+LEARNED_DECAY = ("lsg", "lsg_fixed")  # the arms whose decays are parameters
 INIT_SALT = 2  # network-init stream of a member, as in runners/run.py
 BATCH_SALT = 4  # batch-order stream of a member
 TRAIN_DATA_SALT, VAL_DATA_SALT = 5, 6  # the two dataset streams of data_seed
@@ -103,10 +111,6 @@ class TrackingOptions:
     """Validation signals per forward (bounds memory only)."""
     learn_readout_decay: bool = True
     """LSG: the non-spiking readout's decay is learnable too (a choice)."""
-    lsg_width: str = "tied"
-    """LSG's surrogate width: tied (the LSG paper as we read it: a = 2 v_thr
-    sqrt(1 + beta^2), 1.02 at beta = 0.2) | fixed (snn.width, whatever the
-    learned decay: LSG's own ablation, "trainable decay, fixed width")."""
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "TrackingOptions":
@@ -149,6 +153,11 @@ def lsg_width(beta: torch.Tensor, threshold: float) -> torch.Tensor:
     return 2.0 * threshold * torch.sqrt(1.0 + beta * beta)
 
 
+def starting_width(cfg: SNNConfig) -> float:
+    """LSG's width before anything is learned, at beta = snn.decay (1.02 at Table 1's values)."""
+    return 2.0 * cfg.threshold * math.sqrt(1.0 + cfg.decay * cfg.decay)
+
+
 class TrackingSNN(nn.Module):
     """1 -> hidden LIF layers -> 1 non-spiking LIF, for K stacked members.
 
@@ -159,6 +168,8 @@ class TrackingSNN(nn.Module):
 
     def __init__(self, members: int, topology: list[int], gens: list[torch.Generator], cfg: SNNConfig,
                  learnable_decay: bool = False, learn_readout_decay: bool = True, tied_width: bool = True):
+        """``tied_width`` (LSG only): the width follows the learned decay;
+        False freezes it at its starting value lsg_width(snn.decay)."""
         super().__init__()
         self.tied_width = tied_width
         if not topology or any(int(w) < 1 for w in topology):
@@ -189,6 +200,13 @@ class TrackingSNN(nn.Module):
         """LSG: beta [K, n_learnable] in (0, 1); None for SG."""
         return None if self.decay_logit is None else torch.sigmoid(self.decay_logit)
 
+    def widths(self) -> torch.Tensor | None:
+        """Learned-decay arms: the surrogate width of each hidden layer [K, n_hidden]; None for SG."""
+        if self.decay_logit is None:
+            return None
+        return torch.stack([torch.as_tensor(lif.cfg.width).expand(self.members, 1, 1)[:, 0, 0]
+                            for lif in self.lifs()[:len(self.topology)]], 1).detach()
+
     def lifs(self) -> list[LIF]:
         """One LIF per layer (hidden..., readout) with this forward's decay and width.
 
@@ -200,8 +218,8 @@ class TrackingSNN(nn.Module):
         if self.decay_logit is None:
             return [LIF(self.cfg, spiking=True)] * n_hidden + [readout]
         beta = torch.sigmoid(self.decay_logit)[:, :, None, None]  # [K, n, 1, 1]
-        widths = [lsg_width(beta[:, i], self.cfg.threshold) if self.tied_width else self.cfg.width
-                  for i in range(n_hidden)]
+        widths = [lsg_width(beta[:, i], self.cfg.threshold) if self.tied_width
+                  else starting_width(self.cfg) for i in range(n_hidden)]
         lifs = [LIF(dataclasses.replace(self.cfg, decay=beta[:, i], width=widths[i]), spiking=True)
                 for i in range(n_hidden)]
         if beta.shape[1] > n_hidden:
@@ -243,14 +261,13 @@ class TrackingSNN(nn.Module):
 
 
 def build_tracking_model(spec: RunSpec, opts: TrackingOptions) -> TrackingSNN:
-    """The TrackingSNN of ``spec.net`` (sg | lsg) for the members of ``spec``."""
+    """The TrackingSNN of ``spec.net`` (see NETS) for the members of ``spec``."""
     if spec.net not in NETS:
         raise ValueError(f"unknown tracking net '{spec.net}'; allowed: {', '.join(NETS)}")
     gens = member_generators(spec.seeds, "cpu", salt=INIT_SALT)
-    if opts.lsg_width not in ("tied", "fixed"):
-        raise ValueError(f"task_options.lsg_width: '{opts.lsg_width}'; allowed: tied, fixed")
-    return TrackingSNN(len(spec.seeds), spec.topology, gens, spec.snn, learnable_decay=spec.net == "lsg",
-                       learn_readout_decay=opts.learn_readout_decay, tied_width=opts.lsg_width == "tied")
+    cfg = dataclasses.replace(spec.snn, width=starting_width(spec.snn)) if spec.net == "sg_wide" else spec.snn
+    return TrackingSNN(len(spec.seeds), spec.topology, gens, cfg, learnable_decay=spec.net in LEARNED_DECAY,
+                       learn_readout_decay=opts.learn_readout_decay, tied_width=spec.net == "lsg")
 
 
 def member_mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -307,7 +324,7 @@ def validate(model: TrackingSNN, val: torch.Tensor, opts: TrackingOptions) -> to
 
 
 def run_tracking(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -> list[dict]:
-    """Train and validate every seed of ``spec`` (task "tracking", net sg | lsg).
+    """Train and validate every seed of ``spec`` (task "tracking", a net of NETS).
 
     Returns one result record per seed (docs/ledger.md): eval_loss = the mean
     validation MSE after the last epoch, curve {epoch, train_loss, val_loss}.
@@ -358,6 +375,7 @@ def run_tracking(spec: RunSpec, on_update: Callable[[int, dict], None] | None = 
 
     final_val = curve["val_loss"][-1]
     decays = model.decays()
+    widths = model.widths()
     n_params = model.n_params()
     records = []
     for m, seed in enumerate(spec.seeds):
@@ -367,6 +385,7 @@ def run_tracking(spec: RunSpec, on_update: Callable[[int, dict], None] | None = 
                                    "zero_prediction_loss": zero_loss}
         if decays is not None:
             metrics.update({f"decay_{i}": float(b) for i, b in enumerate(decays[m].tolist())})
+            metrics.update({f"width_{i}": float(w) for i, w in enumerate(widths[m].tolist())})
         records.append({
             "seed": seed,
             "status": "ok" if ok else "diverged",

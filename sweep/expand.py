@@ -63,7 +63,7 @@ class Job:
         return len(self.seeds) * weights * NET_COST.get(self.net, 1.0)
 
 
-NET_COST = {"snn": 2.0, "popsan": 3.0, "sg": 2.0, "lsg": 2.0}
+NET_COST = {"snn": 2.0, "popsan": 3.0, "sg": 2.0, "sg_wide": 2.0, "lsg": 2.0, "lsg_fixed": 2.0}
 """Per-weight cost relative to an ANN; SNN measured ~2x on this CPU (conf/experiment/quick.yaml).
 Only orders the dispatch; a wrong value costs a longer tail, never a wrong result."""
 

@@ -119,3 +119,20 @@ def test_latex_escapes_and_groups():
     assert r"\multicolumn{2}{c}{train} & \multicolumn{1}{c}{eval} & \multicolumn{1}{c}{train}" in tex
     assert r"architecture & mean & std & mean & mean \\" in tex
     assert r"[2] * 1 & 1.00 & 2.00 & 3.00 & 4.00 \\" in tex
+
+
+def test_learned_surrogate_table_medians_per_layer():
+    """Hand-computed medians of each layer's decay and width; SG rows (no learned values) are left out."""
+    runs = pd.DataFrame({
+        "task": "tracking", "status": "ok", "net": ["lsg"] * 3 + ["sg"], "arch": "[8] * 2",
+        "topology": [[8, 8]] * 4, "layers": 2, "width": 8, "n_params": 100,
+        "score": [-1.0, -2.0, -3.0, -1.5],
+        "metrics": [{"decay_0": 0.1, "decay_1": 0.3, "decay_2": 0.2, "width_0": 1.0, "width_1": 1.2},
+                    {"decay_0": 0.2, "decay_1": 0.1, "decay_2": 0.2, "width_0": 1.1, "width_1": 1.0},
+                    {"decay_0": 0.4, "decay_1": 0.2, "decay_2": 0.2, "width_0": 1.3, "width_1": 1.1},
+                    {"members": 1}]})
+    t = tables.learned_surrogate_table(runs)
+    assert list(t.columns) == ["net", "arch", "n", "decay_0", "decay_1", "decay_2", "width_0", "width_1"]
+    assert t["net"].tolist() == ["lsg"]
+    row = t.iloc[0]
+    assert (row["n"], row["decay_0"], row["decay_1"], row["width_0"], row["width_1"]) == (3, 0.2, 0.2, 1.1, 1.1)

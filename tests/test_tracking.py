@@ -237,12 +237,32 @@ def test_recompute_chunk_gives_the_same_gradients():
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
 
 
-def test_lsg_with_a_fixed_width_learns_the_decay_but_keeps_snn_width():
-    """task.options.lsg_width=fixed: LSG's own ablation (trainable decay, fixed width)."""
-    tied = build_tracking_model(RunSpec.from_dict(tiny_spec("lsg")), TrackingOptions())
-    fixed = build_tracking_model(RunSpec.from_dict(tiny_spec("lsg", lsg_width="fixed")),
-                                 TrackingOptions(lsg_width="fixed"))
-    w_tied = tied.lifs()[0].cfg.width
-    assert torch.allclose(w_tied, torch.full_like(w_tied, 2 * 0.5 * (1 + 0.2 ** 2) ** 0.5))
-    assert fixed.lifs()[0].cfg.width == 0.5
-    assert fixed.decay_logit is not None and fixed.decay_logit.requires_grad
+def test_the_four_arms_differ_in_one_thing_each():
+    """sg -> sg_wide: only the width (LSG's starting width 2 v_thr sqrt(1 + 0.2^2));
+    sg_wide -> lsg_fixed: only learnable decays; lsg_fixed -> lsg: only the width following them."""
+    start = 2 * 0.5 * (1 + 0.2 ** 2) ** 0.5
+    arms = {net: model(net, seeds=(0, 1)) for net in ("sg", "sg_wide", "lsg", "lsg_fixed")}
+    assert arms["sg"].lifs()[0].cfg.width == 0.5
+    assert arms["sg_wide"].lifs()[0].cfg.width == pytest.approx(start)
+    assert arms["sg"].decay_logit is None and arms["sg_wide"].decay_logit is None
+    assert arms["sg_wide"].widths() is None
+    for net in ("lsg", "lsg_fixed"):
+        assert arms[net].decay_logit is not None and arms[net].decay_logit.requires_grad
+        torch.testing.assert_close(arms[net].widths(), torch.full((2, 1), start))
+    # the same initial weights in every arm: the arms differ in the neuron, not the draw
+    for net in ("sg_wide", "lsg", "lsg_fixed"):
+        torch.testing.assert_close(arms[net].hidden[0].weight, arms["sg"].hidden[0].weight)
+    # move the decays: lsg's width follows, lsg_fixed's stays
+    for net in ("lsg", "lsg_fixed"):
+        with torch.no_grad():
+            arms[net].decay_logit.fill_(0.0)  # beta = 0.5
+    torch.testing.assert_close(arms["lsg"].widths(), torch.full((2, 1), 2 * 0.5 * (1 + 0.25) ** 0.5))
+    torch.testing.assert_close(arms["lsg_fixed"].widths(), torch.full((2, 1), start))
+
+
+def test_learned_decay_and_width_are_recorded_per_layer():
+    """The report's table of what LSG learned reads decay_i / width_i from each run's metrics."""
+    rec = run_tracking(RunSpec.from_dict(tiny_spec("lsg_fixed", topology=(4, 3), epochs=1)))[0]
+    m = rec["metrics"]
+    assert {"decay_0", "decay_1", "decay_2", "width_0", "width_1"} <= set(m)
+    assert m["width_0"] == pytest.approx(2 * 0.5 * (1 + 0.2 ** 2) ** 0.5)

@@ -2,7 +2,7 @@
 # instead of ANN vs SNN. The option names below are passed to the runner as
 # RunSpec.task_options; the tracking issue (7) owns them.
 name: tracking
-nets: [sg, lsg]
+nets: [sg, sg_wide, lsg, lsg_fixed]  # runners/tracking.py NETS; the paper has sg and lsg
 options:
   train_signals: 512      # Table 1: dataset size 512 train
   val_signals: 512        # Table 1: 512 valid
