@@ -191,8 +191,8 @@ def main(argv=None):
              "rollout/step": (nothing, per_step, work),
              "physics limit": (nothing, open_loop, work)}
     if not args.no_policy:
-        from runners.envs.base import member_generators
-        from runners.networks import build_model
+        from runners.rng import member_generators
+        from runners.models import build_model
 
         snn = build_model("snn", 1, env.obs_dim, env.act_dim, [64], member_generators([0], "cpu", 2))
         timed["ours+SNN[64]"] = (restore, ours(env, 0.3 * ctrl, policy=snn), work)

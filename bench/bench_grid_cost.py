@@ -42,10 +42,9 @@ import yaml  # noqa: E402
 
 from bench.common import machine_line, set_threads  # noqa: E402
 from runners import PPOConfig, RunSpec, SNNConfig, run_group  # noqa: E402
-from runners.envs.base import member_generators  # noqa: E402
-from runners.networks import build_model  # noqa: E402
+from runners.models import build_model  # noqa: E402
 from runners.ppo import PPO  # noqa: E402
-from runners.run import EVAL_SEED_OFFSET  # noqa: E402
+from runners.rng import EVAL_SEED_OFFSET, member_generators  # noqa: E402
 from runners.tasks import make_env  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

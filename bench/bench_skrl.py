@@ -42,11 +42,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import torch  # noqa: E402
 
 from bench.common import machine_line, set_threads  # noqa: E402
-from runners.envs.base import member_generators  # noqa: E402
 from runners.envs.cartpole import Cartpole  # noqa: E402
-from runners.networks import build_model  # noqa: E402
+from runners.models import build_model  # noqa: E402
 from runners.ppo import PPO, EpisodeTracker, train  # noqa: E402
-from runners.run import EVAL_SEED_OFFSET  # noqa: E402
+from runners.rng import EVAL_SEED_OFFSET, member_generators  # noqa: E402
 from runners.spec import PPOConfig  # noqa: E402
 
 HIDDEN = [32, 32]

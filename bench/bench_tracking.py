@@ -14,7 +14,7 @@ full ``tracking_grid`` costs on this machine.
 3. Grid cost: for each of the 30 topologies (conf/grid/paper.yaml), one SG
    minibatch and one validation batch timed at ``--grid-samples`` samples,
    scaled to 2000 samples, 16 minibatches + 512 validation signals per epoch
-   and ``--epochs`` epochs (default: TrackingOptions.epochs), x 20 seeds x
+   and ``--epochs`` epochs (default: TrackingConfig.epochs), x 20 seeds x
    {SG, LSG} (LSG scaled by the LSG/SG ratio measured in part 1). Given for
    one member per job (the CPU default, seeds_per_job = 1) and for K stacked,
    as single-thread seconds and as wall time with ``cores // threads``
@@ -42,10 +42,10 @@ import yaml  # noqa: E402
 from bench.common import machine_line, set_threads  # noqa: E402
 from runners.optim import MemberAdam  # noqa: E402
 from runners.spec import RunSpec  # noqa: E402
-from runners.tracking import TrackingOptions, build_tracking_model, train_epoch, validate  # noqa: E402
+from runners.tracking import TrackingConfig, build_tracking_model, train_epoch, validate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-FULL = TrackingOptions()  # the paper's sizes: 512 + 512 signals of 2000 samples, batch 32
+FULL = TrackingConfig()  # the paper's sizes: 512 + 512 signals of 2000 samples, batch 32
 
 
 def setup(net: str, topology: list[int], k: int, device: torch.device):

@@ -2,7 +2,8 @@
 
 Knows nothing of Hydra, the sweep or the analysis; takes a plain spec.
 """
+from .record import RECORD_FIELDS, RunRecord
 from .run import run_group
 from .spec import PopSANConfig, PPOConfig, RunSpec, SNNConfig
 
-__all__ = ["run_group", "RunSpec", "PPOConfig", "SNNConfig", "PopSANConfig"]
+__all__ = ["run_group", "RunSpec", "PPOConfig", "SNNConfig", "PopSANConfig", "RunRecord", "RECORD_FIELDS"]

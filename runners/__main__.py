@@ -18,9 +18,9 @@ import json
 import sys
 import time
 
+from . import tasks
 from .run import run_group
 from .spec import RunSpec, check_ranges
-from .tasks import TASKS
 
 
 def _literal(text: str):
@@ -51,8 +51,8 @@ def parse(argv: list[str]) -> RunSpec:
         check_ranges(spec)
     except (KeyError, TypeError, ValueError) as e:
         _fail(str(e.args[0] if e.args else e))
-    if spec.task not in TASKS:
-        _fail(f"task: unknown value '{spec.task}'; allowed: {', '.join(TASKS)}")
+    if spec.task not in tasks.REGISTRY:
+        _fail(f"task: unknown value '{spec.task}'; allowed: {', '.join(tasks.REGISTRY)}")
     return spec
 
 
@@ -62,7 +62,7 @@ def _fail(message: str):
 
 
 def evaluate(argv: list[str]) -> int:
-    from .run import evaluate_checkpoint
+    from .rl import evaluate_checkpoint
 
     opts = dict(a.split("=", 1) for a in argv if "=" in a)
     unknown = sorted(set(opts) - {"checkpoint", "which", "envs"}) + [a for a in argv if "=" not in a]

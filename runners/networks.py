@@ -14,7 +14,9 @@ All models share one interface, so PPO never asks which kind it has:
         when ``need_state`` is False (a PPO update's last step of a sequence,
         where assembling it would be a wasted [K, B, state_size] copy)
 
-and ``model.log_std`` is the state-independent ``[K, act_dim]`` log-std.
+and ``model.log_std`` is the state-independent ``[K, act_dim]`` log-std;
+``model.initial_state(B, device)`` the episode-start state. Every model is a
+:class:`MemberModel`; :func:`runners.models.build_model` picks one by name.
 """
 from __future__ import annotations
 
@@ -99,27 +101,41 @@ class LIF(nn.Module):
                 and lif_kernel.available(v_prev.device.type))
 
 
-class ActorCritic(nn.Module):
-    """Shared trunk, actor-mean head, critic head, state-independent log-std."""
+def check_topology(topology: list[int]) -> list[int]:
+    """The hidden widths as ints; ValueError unless a non-empty list of widths >= 1."""
+    if not topology or any(int(w) < 1 for w in topology):
+        raise ValueError(f"topology must be a non-empty list of positive widths, got {topology}")
+    return [int(w) for w in topology]
 
+
+class MemberModel(nn.Module):
+    """A model whose every parameter carries the leading member dimension K."""
+
+    members: int
     state_size: int = 0
+
+    def n_params(self) -> int:
+        """Every parameter's entries, per member (SPEC §1: weights and biases, plus log-std or decays)."""
+        return sum(p[0].numel() for p in self.parameters())
+
+    def initial_state(self, batch: int, device) -> torch.Tensor:
+        """[K, batch, state_size] zeros: the state at the start of an episode."""
+        return torch.zeros(self.members, batch, self.state_size, device=device)
+
+
+class ActorCritic(MemberModel):
+    """Shared trunk, actor-mean head, critic head, state-independent log-std."""
 
     def __init__(self, members: int, obs_dim: int, act_dim: int, topology: list[int],
                  gens: list[torch.Generator]):
         super().__init__()
-        if not topology or any(int(w) < 1 for w in topology):
-            raise ValueError(f"topology must be a non-empty list of positive widths, got {topology}")
         self.members, self.obs_dim, self.act_dim = members, obs_dim, act_dim
-        self.topology = [int(w) for w in topology]
+        self.topology = check_topology(topology)
         sizes = [obs_dim, *self.topology]
         self.trunk = nn.ModuleList(StackedLinear(members, a, b, gens) for a, b in zip(sizes[:-1], sizes[1:]))
         self.actor = StackedLinear(members, sizes[-1], act_dim, gens)
         self.critic = StackedLinear(members, sizes[-1], 1, gens)
         self.log_std = nn.Parameter(torch.zeros(members, act_dim))
-
-    def n_params(self) -> int:
-        """Weights and biases of trunk and heads plus the log-std, per member (SPEC §1)."""
-        return sum(p[0].numel() for p in self.parameters())
 
     def heads(self, x: torch.Tensor) -> torch.Tensor:
         """Actor mean and critic value of the last hidden layer in one matmul.
@@ -131,10 +147,6 @@ class ActorCritic(nn.Module):
         weight = torch.cat([self.actor.weight, self.critic.weight], dim=-1)
         bias = torch.cat([self.actor.bias, self.critic.bias], dim=-1)
         return torch.baddbmm(bias, x, weight)
-
-    def initial_state(self, batch: int, device) -> torch.Tensor:
-        """[K, batch, state_size] zeros: the state at the start of an episode."""
-        return torch.zeros(self.members, batch, self.state_size, device=device)
 
 
 class ANN(ActorCritic):
@@ -178,17 +190,3 @@ class SNN(ActorCritic):
                 x, vs[i] = self.lif(layer(x), vs[i])
             out, vs[n] = self.readout(self.heads(x), vs[n])
         return out[..., :self.act_dim], out[..., self.act_dim], torch.cat(vs, dim=-1) if need_state else None
-
-
-def build_model(net: str, members: int, obs_dim: int, act_dim: int, topology: list[int],
-                gens: list[torch.Generator], snn: SNNConfig | None = None, popsan=None) -> ActorCritic:
-    """The actor-critic of type ``net`` (ann | snn | popsan) for K members."""
-    if net == "ann":
-        return ANN(members, obs_dim, act_dim, topology, gens)
-    if net == "snn":
-        return SNN(members, obs_dim, act_dim, topology, gens, snn or SNNConfig())
-    if net == "popsan":
-        from .popsan import PopSAN  # the Ant-v4 baseline (SPEC §5)
-
-        return PopSAN(members, obs_dim, act_dim, topology, gens, popsan)
-    raise ValueError(f"unknown net '{net}'; allowed: ann, snn, popsan")

@@ -48,10 +48,9 @@ import math
 import torch
 from torch import nn
 
-from .networks import ActorCritic, StackedLinear
+from .networks import MemberModel, StackedLinear, check_topology
 from .spec import PopSANConfig
 from .surrogates import spike
-
 
 
 class _StraightThroughSpike(torch.autograd.Function):
@@ -135,28 +134,43 @@ class PopulationDecoder(nn.Module):
         return torch.tanh(torch.einsum("kbap,kap->kba", r, self.weight) + self.bias.unsqueeze(1))
 
 
-class PopSAN(ActorCritic):
+class PopSAN(MemberModel):
     """Population-coded spiking actor, ANN critic (SPEC §5). Carries no state.
 
-    Reuses :class:`ActorCritic`'s layout with the population sizes: ``trunk``
-    maps the obs_dim * pop_size encoder neurons through the hidden layers, and
-    ``actor`` is the output-population layer (topology[-1] -> A * out_pop);
-    ``critic`` (the base's single head, drawn and discarded: that only moves
-    each member's generator on) is replaced by the ReLU MLP on the observation,
-    and ``log_std`` is re-made with A entries.
+    Modules: ``encoder`` (obs_dim -> obs_dim * pop_size spiking neurons),
+    ``trunk`` (the hidden LIF layers), ``actor`` (the output population,
+    topology[-1] -> A * out_pop), ``decoder`` (-> A means), ``critic`` (the
+    ReLU MLP on the observation) and the shared ``log_std`` [K, A].
+
+    Member k draws, from ``gens[k]``: trunk, actor, a discarded
+    topology[-1] -> 1 layer, decoder, critic (see ``__init__``).
     """
 
     def __init__(self, members: int, obs_dim: int, act_dim: int, topology: list[int],
                  gens: list[torch.Generator], cfg: PopSANConfig | None = None):
+        super().__init__()
         cfg = cfg or PopSANConfig()
-        super().__init__(members, obs_dim * cfg.pop_size, act_dim * cfg.out_pop, topology, gens)
-        self.obs_dim, self.act_dim = obs_dim, act_dim   # the base saw the population sizes
-        self.cfg = cfg
+        self.members, self.obs_dim, self.act_dim, self.cfg = members, obs_dim, act_dim, cfg
+        self.topology = check_topology(topology)
         self.log_std = nn.Parameter(torch.zeros(members, act_dim))
+        sizes = [obs_dim * cfg.pop_size, *self.topology]
+        trunk = nn.ModuleList(StackedLinear(members, a, b, gens) for a, b in zip(sizes[:-1], sizes[1:]))
+        actor = StackedLinear(members, sizes[-1], act_dim * cfg.out_pop, gens)
+        # Drawn and thrown away: a topology[-1] -> 1 layer, which PopSAN built
+        # (as an unused critic head) up to 2026-12. Every later draw of a member
+        # (decoder, critic) follows it in that member's stream, so keeping the
+        # draw keeps every recorded PopSAN result reproducible from its seed.
+        StackedLinear(members, sizes[-1], 1, gens)
+        decoder = PopulationDecoder(members, act_dim, cfg.out_pop, gens)
+        critic_sizes = [obs_dim, *[int(w) for w in cfg.critic], 1]
+        critic = nn.ModuleList(StackedLinear(members, a, b, gens)
+                               for a, b in zip(critic_sizes[:-1], critic_sizes[1:]))
+        # Registered in this order (parameters(), state_dict keys): the
+        # optimizer's per-member gradient norm sums the parameters in it, and
+        # saved checkpoints list their tensors in it.
+        self.trunk, self.actor, self.critic = trunk, actor, critic
         self.encoder = PopulationEncoder(members, obs_dim, cfg)
-        self.decoder = PopulationDecoder(members, act_dim, cfg.out_pop, gens)
-        sizes = [obs_dim, *[int(w) for w in cfg.critic], 1]
-        self.critic = nn.ModuleList(StackedLinear(members, a, b, gens) for a, b in zip(sizes[:-1], sizes[1:]))
+        self.decoder = decoder
 
     def _lif(self, syn: torch.Tensor, c: torch.Tensor, v: torch.Tensor, s: torch.Tensor):
         """One tick of the current-based LIF. syn (= W x + b), c, v, s: [K, B, n] -> (c, v, s)."""

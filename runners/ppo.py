@@ -17,12 +17,12 @@ import math
 import time
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Iterable, NamedTuple
 
 import numpy as np
 import torch
 
-from .networks import ActorCritic
+from .networks import MemberModel
 from .optim import MemberAdam, kl_adaptive
 from .scaler import RunningScaler
 from .spec import VALUE_SCALER_UPDATES, PPOConfig
@@ -81,6 +81,25 @@ class Rollout:
     values: torch.Tensor     # [T, K, N], denormalised
     rewards: torch.Tensor    # [T, K, N], scaled by reward_scale
     dones: torch.Tensor      # [T, K, N] bool, terminated | truncated
+
+
+class Batch(NamedTuple):
+    """The training samples of one update, as sequences of L = ``bptt`` steps
+    (PureJaxRL's ``Transition``). B sequences per member; sample dim 2 (1 for
+    ``state``) is sequence-major, so a contiguous slice of it is a minibatch."""
+
+    obs: torch.Tensor         # [L, K, B, obs_dim], raw or scaled (see PPO.update)
+    state: torch.Tensor       # [K, B, S], the model state at each sequence's start
+    dones: torch.Tensor       # [L, K, B] bool, the episode ended after this step
+    actions: torch.Tensor     # [L, K, B, A]
+    log_prob: torch.Tensor    # [L, K, B], under the policy that acted
+    values: torch.Tensor      # [L, K, B], the acting critic's values, normalised
+    returns: torch.Tensor     # [L, K, B], GAE returns, normalised
+    advantages: torch.Tensor  # [L, K, B], per-member normalised
+
+    def samples(self, sl: slice) -> "Batch":
+        """The sequences ``sl`` of every field."""
+        return Batch(self.obs[:, :, sl], self.state[:, sl], *(x[:, :, sl] for x in self[2:]))
 
 
 @dataclass
@@ -199,7 +218,7 @@ class BestCheckpoint:
 class PPO:
     """The agent: model, scalers, optimizer and per-member learning rates."""
 
-    def __init__(self, model: ActorCritic, cfg: PPOConfig, obs_dim: int, device, gens: list[torch.Generator]):
+    def __init__(self, model: MemberModel, cfg: PPOConfig, obs_dim: int, device, gens: list[torch.Generator]):
         self.model, self.cfg, self.device, self.gens = model, cfg, device, gens
         k = model.members
         self.obs_scaler = RunningScaler(k, obs_dim, device, clip=cfg.scaler_clip)
@@ -284,82 +303,95 @@ class PPO:
         x = x.permute(1, 2, 0, 3, *range(4, x.dim()))  # [L, K, T/L, N, ...]
         return x.reshape(seq, k, (t // seq) * n, *rest)
 
-    def update(self, roll: Rollout, last_obs: torch.Tensor, last_state: torch.Tensor) -> dict[str, torch.Tensor]:
-        """One PPO update on a rollout. Returns per-member metrics, each [K]."""
+    @torch.no_grad()
+    def batch(self, roll: Rollout, last_obs: torch.Tensor, last_state: torch.Tensor) -> Batch:
+        """The rollout's training samples: GAE returns and advantages (the
+        value scaler absorbing values and/or returns, ``value_scaler_update``),
+        cut into sequences of ``bptt`` steps. Observations stay raw: the
+        observation scaler is updated during the first epoch (:meth:`update`)."""
         cfg = self.cfg
-        with torch.no_grad():
-            _, last_values, _ = self.policy(last_obs, last_state)
-            returns, adv = compute_gae(roll.rewards, roll.dones, roll.values, last_values,
-                                       cfg.discount, cfg.gae_lambda)
-            adv = normalize_per_member(adv)
-            if cfg.value_scaler_update == "values_and_returns":
-                # skrl order: the value scaler absorbs the values, then the returns.
-                values_n = self._scale_values(roll.values)
-                returns_n = self._scale_values(returns)
-            else:
-                # The targets' statistics only: the critic's own predictions never
-                # move the scale they are read back through.
-                returns_n = self._scale_values(returns)
-                values_n = self._scale_values(roll.values, update=False)
+        _, last_values, _ = self.policy(last_obs, last_state)
+        returns, adv = compute_gae(roll.rewards, roll.dones, roll.values, last_values,
+                                   cfg.discount, cfg.gae_lambda)
+        adv = normalize_per_member(adv)
+        if cfg.value_scaler_update == "values_and_returns":
+            # skrl order: the value scaler absorbs the values, then the returns.
+            values_n = self._scale_values(roll.values)
+            returns_n = self._scale_values(returns)
+        else:
+            # The targets' statistics only: the critic's own predictions never
+            # move the scale they are read back through.
+            returns_n = self._scale_values(returns)
+            values_n = self._scale_values(roll.values, update=False)
+        seq = self._sequences
+        return Batch(obs=seq(roll.obs), state=seq(roll.state)[0], dones=seq(roll.dones), actions=seq(roll.actions),
+                     log_prob=seq(roll.log_prob), values=seq(values_n), returns=seq(returns_n),
+                     advantages=seq(adv))
 
-        obs = self._sequences(roll.obs)             # [L, K, B, obs]
-        state0 = self._sequences(roll.state)[0]     # [K, B, S]
-        acts = self._sequences(roll.actions)
-        old_logp = self._sequences(roll.log_prob)
-        values_n = self._sequences(values_n)
-        returns_n = self._sequences(returns_n)
-        adv = self._sequences(adv)
-        dones = self._sequences(roll.dones)
-        n_samples = obs.shape[2]
+    def update(self, roll: Rollout, last_obs: torch.Tensor, last_state: torch.Tensor) -> dict[str, torch.Tensor]:
+        """One PPO update on a rollout: ``learning_epochs`` passes over it in
+        ``mini_batches`` contiguous minibatches. Returns per-member metrics, each [K]."""
+        cfg = self.cfg
+        batch = self.batch(roll, last_obs, last_state)
+        n_samples = batch.obs.shape[2]
         if n_samples % cfg.mini_batches:
             raise ValueError(f"ppo.mini_batches={cfg.mini_batches} must divide the "
                              f"{n_samples} sequences per rollout")
         bs = n_samples // cfg.mini_batches
-        k = self.model.members
-        budget = cfg.chunk_samples or (8192 if torch.device(self.device).type == "cpu" else 0)
-        chunk = max(1, budget // (k * cfg.bptt)) if budget > 0 else bs
-        sums = {key: torch.zeros(k, device=self.device) for key in ("policy_loss", "value_loss", "kl")}
-        n_steps = 0
-        for epoch in range(cfg.learning_epochs):
-            epoch_kl = torch.zeros(k, device=self.device)
-            if epoch == 1:
-                # The scaler is fixed from here on: normalise the whole rollout once.
-                obs_n = self._normalize_obs(obs)
-            for b in range(cfg.mini_batches):
-                sl = slice(b * bs, (b + 1) * bs)
-                if epoch == 0:
-                    # skrl updates the observation scaler on each minibatch of the first epoch.
-                    self.obs_scaler.update(obs[:, :, sl].transpose(0, 1).reshape(k, -1, obs.shape[-1]))
-                    mb_obs = self._normalize_obs(obs[:, :, sl])
-                else:
-                    mb_obs = obs_n[:, :, sl]
-                self.opt.zero_grad()
-                # Gradient accumulation over chunks of the minibatch: the same
-                # gradient (chunk means weighted by their share), a working set
-                # that stays in cache when many members are stacked on a CPU.
-                for c0 in range(0, bs, chunk):
-                    cs = slice(b * bs + c0, b * bs + min(c0 + chunk, bs))
-                    share = (cs.stop - cs.start) / bs
-                    losses = self.loss(mb_obs[:, :, c0:c0 + chunk], state0[:, cs], dones[:, :, cs], acts[:, :, cs],
-                                       old_logp[:, :, cs], values_n[:, :, cs], returns_n[:, :, cs], adv[:, :, cs])
-                    total = share * (losses["policy_loss"] + cfg.value_loss_scale * losses["value_loss"]
-                                     - cfg.entropy_scale * losses["entropy"])
-                    finite = torch.isfinite(total.detach())
-                    self._diverge(~finite & self.active, "non-finite loss")
-                    torch.where(finite, total, torch.zeros_like(total)).sum().backward()
-                    epoch_kl += share * losses["kl"].detach()
-                    for key in sums:
-                        sums[key] += share * losses[key].detach()
-                if cfg.grad_norm_clip > 0:
-                    self.opt.clip_grad_norm(cfg.grad_norm_clip)
-                self.opt.step(self.active)
-                n_steps += 1
-            self.opt.lr = kl_adaptive(self.opt.lr, epoch_kl / cfg.mini_batches, cfg.kl_target,
-                                      cfg.lr_min, cfg.lr_max)
+        minibatches = [slice(b * bs, (b + 1) * bs) for b in range(cfg.mini_batches)]
+        sums = {key: torch.zeros(self.model.members, device=self.device) for key in ("policy_loss", "value_loss", "kl")}
+        # skrl: in the first epoch the observation scaler absorbs each minibatch
+        # just before that minibatch is scaled and used (a generator, so each
+        # absorb follows the previous minibatch's step) ...
+        n_steps = self._epoch((self._absorb_obs(batch.samples(sl)) for sl in minibatches), bs, sums)
+        # ... after which it is fixed: the whole rollout is scaled once.
+        scaled = batch._replace(obs=self._normalize_obs(batch.obs))
+        for _ in range(cfg.learning_epochs - 1):
+            n_steps += self._epoch((scaled.samples(sl) for sl in minibatches), bs, sums)
         self._check_params()
         out = {key: v / n_steps for key, v in sums.items()}
         out["lr"] = self.opt.lr.clone()
         return out
+
+    def _absorb_obs(self, mb: Batch) -> Batch:
+        """The observation scaler absorbs the minibatch's raw observations; returns it scaled."""
+        k = self.model.members
+        self.obs_scaler.update(mb.obs.transpose(0, 1).reshape(k, -1, mb.obs.shape[-1]))
+        return mb._replace(obs=self._normalize_obs(mb.obs))
+
+    def _epoch(self, minibatches: Iterable[Batch], bs: int, sums: dict[str, torch.Tensor]) -> int:
+        """One optimizer step per minibatch (scaled observations, ``bs``
+        sequences), then the KL-adaptive learning-rate step on the epoch's mean
+        KL. Adds each step's losses to ``sums`` [K]; returns the steps taken."""
+        cfg = self.cfg
+        k = self.model.members
+        budget = cfg.chunk_samples or (8192 if torch.device(self.device).type == "cpu" else 0)
+        chunk = max(1, budget // (k * cfg.bptt)) if budget > 0 else bs
+        epoch_kl = torch.zeros(k, device=self.device)
+        steps = 0
+        for mb in minibatches:
+            self.opt.zero_grad()
+            # Gradient accumulation over chunks of the minibatch: the same
+            # gradient (chunk means weighted by their share), a working set
+            # that stays in cache when many members are stacked on a CPU.
+            for c0 in range(0, bs, chunk):
+                part = mb.samples(slice(c0, c0 + chunk))
+                share = part.obs.shape[2] / bs
+                losses = self.loss(part)
+                total = share * (losses["policy_loss"] + cfg.value_loss_scale * losses["value_loss"]
+                                 - cfg.entropy_scale * losses["entropy"])
+                finite = torch.isfinite(total.detach())
+                self._diverge(~finite & self.active, "non-finite loss")
+                torch.where(finite, total, torch.zeros_like(total)).sum().backward()
+                epoch_kl += share * losses["kl"].detach()
+                for key in sums:
+                    sums[key] += share * losses[key].detach()
+            if cfg.grad_norm_clip > 0:
+                self.opt.clip_grad_norm(cfg.grad_norm_clip)
+            self.opt.step(self.active)
+            steps += 1
+        self.opt.lr = kl_adaptive(self.opt.lr, epoch_kl / cfg.mini_batches, cfg.kl_target, cfg.lr_min, cfg.lr_max)
+        return steps
 
     def _normalize_obs(self, obs: torch.Tensor) -> torch.Tensor:
         """[L, K, B, obs_dim] raw -> scaled with the current statistics."""
@@ -372,34 +404,37 @@ class PPO:
             self.value_scaler.update(per_member)
         return self.value_scaler.normalize(v.permute(1, 0, 2).unsqueeze(-1)).squeeze(-1).permute(1, 0, 2)
 
-    def _loss(self, obs, state, dones, acts, old_logp, values_n, returns_n, adv) -> dict[str, torch.Tensor]:
-        """Losses per member [K] over a minibatch of sequences [L, K, b, ...];
-        obs already scaled."""
+    def _loss(self, mb: Batch) -> dict[str, torch.Tensor]:
+        """Losses per member [K] over a minibatch of sequences [L, K, b, ...]
+        whose observations are scaled: the clipped surrogate, the (clipped)
+        value loss, the approximate KL and the entropy."""
         cfg = self.cfg
         means, preds = [], []
-        for step in range(obs.shape[0]):
-            more = step + 1 < obs.shape[0]
-            mean, value, state = self.model(obs[step], state, need_state=more)
+        state = mb.state
+        steps = mb.obs.shape[0]
+        for step in range(steps):
+            more = step + 1 < steps
+            mean, value, state = self.model(mb.obs[step], state, need_state=more)
             if more:
-                state = state * (~dones[step]).unsqueeze(-1).to(state.dtype)
+                state = state * (~mb.dones[step]).unsqueeze(-1).to(state.dtype)
             means.append(mean)
             preds.append(value)
         # [L, K, b, A], [L, K, b]; bptt = 1 needs no copy
         mean, pred = ((means[0][None], preds[0][None]) if len(means) == 1
                       else (torch.stack(means), torch.stack(preds)))
         ls = self.log_std()
-        logp = gaussian_log_prob(acts.transpose(0, 1), mean.transpose(0, 1), ls).transpose(0, 1)
-        log_ratio = logp - old_logp
+        logp = gaussian_log_prob(mb.actions.transpose(0, 1), mean.transpose(0, 1), ls).transpose(0, 1)
+        log_ratio = logp - mb.log_prob
         ratio = torch.exp(log_ratio)
         dims = (0, 2)
         with torch.no_grad():
             kl = ((ratio - 1) - log_ratio).mean(dims)
-        surrogate = adv * ratio
-        clipped = adv * ratio.clamp(1 - cfg.ratio_clip, 1 + cfg.ratio_clip)
+        surrogate = mb.advantages * ratio
+        clipped = mb.advantages * ratio.clamp(1 - cfg.ratio_clip, 1 + cfg.ratio_clip)
         policy_loss = -torch.min(surrogate, clipped).mean(dims)
         if cfg.value_clip > 0:
-            pred = values_n + (pred - values_n).clamp(-cfg.value_clip, cfg.value_clip)
-        value_loss = ((returns_n - pred) ** 2).mean(dims)
+            pred = mb.values + (pred - mb.values).clamp(-cfg.value_clip, cfg.value_clip)
+        value_loss = ((mb.returns - pred) ** 2).mean(dims)
         entropy = (0.5 + HALF_LOG_2PI + ls).sum(-1)
         return {"policy_loss": policy_loss, "value_loss": value_loss, "kl": kl, "entropy": entropy}
 

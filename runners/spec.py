@@ -53,7 +53,6 @@ def check_ranges(obj, prefix: str = "") -> None:
             raise ValueError(f"{prefix}{f.name}: {value!r}; allowed: {describe_range(rng)}")
 
 
-NETS = ("ann", "snn", "popsan")
 SURROGATES = ("rectangular", "polynomial", "sigmoid", "gaussian")
 RESETS = ("hard", "soft")
 VALUE_SCALER_UPDATES = ("values_and_returns", "returns")
@@ -212,13 +211,16 @@ class RunSpec:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "RunSpec":
         """Build a spec from a plain (possibly nested) dict; unknown keys raise."""
-        return _from_dict(cls, d, "")
+        return dataclass_from_dict(cls, d)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
-def _from_dict(cls, d: dict[str, Any], prefix: str):
+def dataclass_from_dict(cls, d: dict[str, Any], prefix: str = ""):
+    """``cls(**d)`` for a dataclass ``cls``, nested config dataclasses built from
+    nested dicts; an unknown key raises KeyError naming it (``prefix`` + key)
+    and the allowed keys, so a typo in a config is never silently ignored."""
     names = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(d) - set(names))
     if unknown:
@@ -228,7 +230,7 @@ def _from_dict(cls, d: dict[str, Any], prefix: str):
     kwargs = {}
     for k, v in d.items():
         sub = _NESTED.get(names[k].type) if isinstance(names[k].type, str) else None
-        kwargs[k] = _from_dict(sub, v, f"{prefix}{k}.") if sub and isinstance(v, dict) else v
+        kwargs[k] = dataclass_from_dict(sub, v, f"{prefix}{k}.") if sub and isinstance(v, dict) else v
     return cls(**kwargs)
 
 

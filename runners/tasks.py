@@ -1,38 +1,70 @@
-"""The task registry: name -> batched-environment factory.
+"""The task registry: task name -> its trainer, its options and (RL) its environment.
 
-Each factory is ``make(seeds, envs, device, **options) -> BatchedEnv``
-(runners/envs/base.py). Modules are imported on first use so that Cartpole
-needs no MuJoCo.
+A trainer is ``train(spec: RunSpec, on_update) -> list[RunRecord]``: it trains
+and evaluates every member seed of one job (runners/record.py). The RL tasks
+share PPO's (runners/rl.py); tracking, which is self-supervised, has its own
+(runners/tracking.py). :func:`runners.run_group` looks the trainer up here, so
+adding a task is one entry below.
+
+Everything is named by "module:attribute" and imported on first use, so that
+Cartpole needs no MuJoCo and the sweep can check options without torch.
 """
 from __future__ import annotations
 
 import dataclasses
 import importlib
+from dataclasses import dataclass
+from typing import Any, Callable
 
-RL_TASKS = {
-    "cartpole": "runners.envs.cartpole",
-    "ant": "runners.envs.ant",
-    "ant_v4": "runners.envs.ant_v4",
-}
-TASKS = (*RL_TASKS, "tracking")
+
+@dataclass(frozen=True)
+class Task:
+    """How one task's jobs are run."""
+
+    trainer: str
+    """"module:function" of the trainer: ``train(spec, on_update) -> list[RunRecord]``."""
+    options: str
+    """"module:attribute" of the schema of ``RunSpec.task_options``: a dataclass
+    (its fields are the options) or a tuple of option names."""
+    env: str | None = None
+    """RL tasks: the module whose ``make(seeds, envs, device, **options)`` builds
+    the batched env (runners/envs/base.py); None for a task without one."""
+
 
 MUJOCO_OPTIONS = ("max_episode_steps", "backend", "nthread", "dtype", "warp_device", "nconmax", "njmax")
 """The options of the MuJoCo tasks: the episode length and MujocoEnv's backend arguments."""
 
+REGISTRY: dict[str, Task] = {
+    "cartpole": Task("runners.rl:train", "runners.envs.cartpole:CartpoleParams", "runners.envs.cartpole"),
+    "ant": Task("runners.rl:train", "runners.tasks:MUJOCO_OPTIONS", "runners.envs.ant"),
+    "ant_v4": Task("runners.rl:train", "runners.tasks:MUJOCO_OPTIONS", "runners.envs.ant_v4"),
+    "tracking": Task("runners.tracking:train", "runners.tracking:TrackingConfig"),
+}
+"""Every task ``RunSpec.task`` may name."""
+
+
+def get(task: str) -> Task:
+    """The registry entry of ``task``; ValueError naming the known tasks."""
+    if task not in REGISTRY:
+        raise ValueError(f"unknown task '{task}'; allowed: {', '.join(REGISTRY)}")
+    return REGISTRY[task]
+
+
+def resolve(ref: str) -> Any:
+    """The attribute named by "module:attribute", its module imported on first use."""
+    module, _, name = ref.partition(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def trainer(task: str) -> Callable:
+    """The trainer of ``task``: ``train(spec, on_update) -> list[RunRecord]``."""
+    return resolve(get(task).trainer)
+
 
 def option_names(task: str) -> tuple[str, ...]:
     """The ``task.options`` keys (RunSpec.task_options) a task accepts: its schema's fields."""
-    if task == "cartpole":
-        from .envs.cartpole import CartpoleParams
-
-        return tuple(f.name for f in dataclasses.fields(CartpoleParams))
-    if task == "tracking":
-        from .tracking import TrackingOptions
-
-        return tuple(f.name for f in dataclasses.fields(TrackingOptions))
-    if task in RL_TASKS:
-        return MUJOCO_OPTIONS
-    raise ValueError(f"unknown task '{task}'; allowed: {', '.join(TASKS)}")
+    schema = resolve(get(task).options)
+    return tuple(f.name for f in dataclasses.fields(schema)) if dataclasses.is_dataclass(schema) else schema
 
 
 def check_options(task: str, options: dict) -> None:
@@ -45,6 +77,7 @@ def check_options(task: str, options: dict) -> None:
 
 def make_env(task: str, seeds: list[int], envs: int, device="cpu", **options):
     """Build the batched env of an RL task for the given member seeds."""
-    if task not in RL_TASKS:
-        raise ValueError(f"unknown task '{task}'; allowed: {', '.join(RL_TASKS)}")
-    return importlib.import_module(RL_TASKS[task]).make(seeds, envs, device, **options)
+    rl = [name for name, t in REGISTRY.items() if t.env]
+    if task not in rl:
+        raise ValueError(f"unknown task '{task}'; allowed: {', '.join(rl)}")
+    return importlib.import_module(REGISTRY[task].env).make(seeds, envs, device, **options)

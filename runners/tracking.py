@@ -62,60 +62,61 @@ import torch
 import torch.utils.checkpoint
 from torch import nn
 
-from .envs.base import member_generators
-from .networks import LIF, StackedLinear
+from .networks import LIF, MemberModel, StackedLinear, check_topology
 from .optim import MemberAdam
-from .run import _finite_or_none, _sync
-from .spec import RunSpec, SNNConfig, _from_dict
+from .record import RunRecord, finite_or_none, member_records
+from .rng import Stream, member_generators
+from .spec import RunSpec, SNNConfig, check_ranges, dataclass_from_dict, within
+from .timing import synchronize
 
 NETS = ("sg", "sg_wide", "lsg", "lsg_fixed")
+"""The ``RunSpec.net`` values of the tracking task."""
 LEARNED_DECAY = ("lsg", "lsg_fixed")  # the arms whose decays are parameters
-INIT_SALT = 2  # network-init stream of a member, as in runners/run.py
-BATCH_SALT = 4  # batch-order stream of a member
-TRAIN_DATA_SALT, VAL_DATA_SALT = 5, 6  # the two dataset streams of data_seed
 
 
 @dataclass
-class TrackingOptions:
-    """``spec.task_options`` of the tracking task (SPEC §4, paper Table 1)."""
+class TrackingConfig:
+    """The tracking trainer's settings: ``spec.task_options`` of the tracking
+    task (SPEC §4, paper Table 1; conf/task/tracking.yaml). Ranges are checked
+    by :func:`train` before anything runs."""
 
     data_seed: int = 0
     """Seed of the dataset; the same for every member and job."""
-    train_signals: int = 512
+    train_signals: int = within(1, default=512)
     """Training signals (Table 1: 512)."""
-    val_signals: int = 512
+    val_signals: int = within(1, default=512)
     """Validation signals (Table 1: 512)."""
-    samples: int = 2000
+    samples: int = within(1, default=2000)
     """Samples per signal (Table 1: 2000 = 20 s at dt 0.01)."""
-    dt: float = 0.01
+    dt: float = within(0, low_open=True, default=0.01)
     """Sample spacing in seconds: t = k * dt."""
-    sinusoids: int = 16
+    sinusoids: int = within(1, default=16)
     """Sinusoids per signal (SPEC §4: 16)."""
-    epochs: int = 20
-    """Passes over the training set (> 0). The paper does not state it."""
-    batch_size: int = 32
+    epochs: int = within(1, default=20)
+    """Passes over the training set (>= 1). The paper does not state it."""
+    batch_size: int = within(1, default=32)
     """Signals per minibatch (Table 1: 32)."""
-    learning_rate: float = 1e-3
+    learning_rate: float = within(0, default=1e-3)
     """Adam learning rate (Table 1: 1e-3)."""
-    window: int = 0
+    window: int = within(0, default=0)
     """BPTT window in samples; 0 = the whole signal (one step per minibatch)."""
-    recompute_chunk: int = 0
+    recompute_chunk: int = within(0, default=0)
     """Gradient checkpointing over time: keep only the membranes every this many
     samples and recompute the rest in backward; 0 = off. Same gradients;
     activation memory about chunk/window of plain BPTT (which keeps 5-8 floats
     per neuron-step); time ~1.8x on this CPU ([512], K=1, chunk 50, loaded).
     For K stacked wide members on a GPU, where memory binds first."""
-    eval_window: int = 50
+    eval_window: int = within(1, default=50)
     """Time chunk of validation in samples (no gradient: bounds memory only, same result)."""
-    eval_batch: int = 128
+    eval_batch: int = within(1, default=128)
     """Validation signals per forward (bounds memory only)."""
     learn_readout_decay: bool = True
     """LSG: the non-spiking readout's decay is learnable too (a choice)."""
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "TrackingOptions":
+    def from_dict(cls, d: dict[str, Any]) -> "TrackingConfig":
         """Unknown keys raise, so a typo in a config is not silently ignored."""
-        return _from_dict(cls, d, "task_options.")
+        return dataclass_from_dict(cls, d, "task_options.")
 
 
 def make_signals(n: int, length: int, generator: torch.Generator, sinusoids: int = 16,
@@ -135,14 +136,14 @@ def make_signals(n: int, length: int, generator: torch.Generator, sinusoids: int
     return s.float(), {"A": amp, "f": freq, "phi": phase}
 
 
-def make_dataset(opts: TrackingOptions) -> tuple[torch.Tensor, torch.Tensor]:
+def make_dataset(opts: TrackingConfig) -> tuple[torch.Tensor, torch.Tensor]:
     """(train [train_signals, samples], val [val_signals, samples]) from ``opts.data_seed``.
 
     Training and validation come from separate streams, so changing one size
     leaves the other set unchanged.
     """
-    g_train, = member_generators([opts.data_seed], "cpu", salt=TRAIN_DATA_SALT)
-    g_val, = member_generators([opts.data_seed], "cpu", salt=VAL_DATA_SALT)
+    g_train, = member_generators([opts.data_seed], "cpu", salt=Stream.TRAIN_DATA)
+    g_val, = member_generators([opts.data_seed], "cpu", salt=Stream.VAL_DATA)
     train, _ = make_signals(opts.train_signals, opts.samples, g_train, opts.sinusoids, opts.dt)
     val, _ = make_signals(opts.val_signals, opts.samples, g_val, opts.sinusoids, opts.dt)
     return train, val
@@ -158,7 +159,7 @@ def starting_width(cfg: SNNConfig) -> float:
     return 2.0 * cfg.threshold * math.sqrt(1.0 + cfg.decay * cfg.decay)
 
 
-class TrackingSNN(nn.Module):
+class TrackingSNN(MemberModel):
     """1 -> hidden LIF layers -> 1 non-spiking LIF, for K stacked members.
 
     forward(x [K, W, B], state) -> (y [K, W, B], new_state): x is the signal
@@ -172,12 +173,10 @@ class TrackingSNN(nn.Module):
         False freezes it at its starting value lsg_width(snn.decay)."""
         super().__init__()
         self.tied_width = tied_width
-        if not topology or any(int(w) < 1 for w in topology):
-            raise ValueError(f"topology must be a non-empty list of positive widths, got {topology}")
+        self.topology = check_topology(topology)
         if cfg.ticks != 1:
             raise ValueError("tracking runs 1 tick per sample (Table 1)")
         self.members = members
-        self.topology = [int(w) for w in topology]
         self.cfg = cfg
         sizes = [1, *self.topology]
         self.hidden = nn.ModuleList(StackedLinear(members, a, b, gens) for a, b in zip(sizes[:-1], sizes[1:]))
@@ -191,10 +190,6 @@ class TrackingSNN(nn.Module):
             n = len(self.topology) + int(learn_readout_decay)
             # [K, n]: beta = sigmoid(b), one per LIF layer and member, starting at snn.decay (Table 1: 0.2).
             self.decay_logit = nn.Parameter(torch.full((members, n), math.log(cfg.decay / (1 - cfg.decay))))
-
-    def n_params(self) -> int:
-        """Weights and biases (+ the learnable decays), per member."""
-        return sum(p[0].numel() for p in self.parameters())
 
     def decays(self) -> torch.Tensor | None:
         """LSG: beta [K, n_learnable] in (0, 1); None for SG."""
@@ -260,11 +255,11 @@ class TrackingSNN(nn.Module):
         return z.view(k, w, b), *new_state
 
 
-def build_tracking_model(spec: RunSpec, opts: TrackingOptions) -> TrackingSNN:
+def build_tracking_model(spec: RunSpec, opts: TrackingConfig) -> TrackingSNN:
     """The TrackingSNN of ``spec.net`` (see NETS) for the members of ``spec``."""
     if spec.net not in NETS:
         raise ValueError(f"unknown tracking net '{spec.net}'; allowed: {', '.join(NETS)}")
-    gens = member_generators(spec.seeds, "cpu", salt=INIT_SALT)
+    gens = member_generators(spec.seeds, "cpu", salt=Stream.INIT)
     cfg = dataclasses.replace(spec.snn, width=starting_width(spec.snn)) if spec.net == "sg_wide" else spec.snn
     return TrackingSNN(len(spec.seeds), spec.topology, gens, cfg, learnable_decay=spec.net in LEARNED_DECAY,
                        learn_readout_decay=opts.learn_readout_decay, tied_width=spec.net == "lsg")
@@ -276,7 +271,7 @@ def member_mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 
 def train_epoch(model: TrackingSNN, opt: MemberAdam, train: torch.Tensor, perms: torch.Tensor,
-                opts: TrackingOptions, active: torch.Tensor) -> torch.Tensor:
+                opts: TrackingConfig, active: torch.Tensor) -> torch.Tensor:
     """One pass over the training set. Returns the mean training MSE [K].
 
     train: [N, T]; perms: [K, N] member k's order of the signals; active: [K]
@@ -309,7 +304,7 @@ def train_epoch(model: TrackingSNN, opt: MemberAdam, train: torch.Tensor, perms:
 
 
 @torch.no_grad()
-def validate(model: TrackingSNN, val: torch.Tensor, opts: TrackingOptions) -> torch.Tensor:
+def validate(model: TrackingSNN, val: torch.Tensor, opts: TrackingConfig) -> torch.Tensor:
     """Mean validation MSE over every signal and sample, per member [K]. val: [N, T]."""
     n, length = val.shape
     total = torch.zeros(model.members, device=val.device)
@@ -323,24 +318,24 @@ def validate(model: TrackingSNN, val: torch.Tensor, opts: TrackingOptions) -> to
     return total / (n * length)
 
 
-def run_tracking(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -> list[dict]:
-    """Train and validate every seed of ``spec`` (task "tracking", a net of NETS).
+def train(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -> list[RunRecord]:
+    """The registry's trainer of the tracking task (runners/tasks.py): train and
+    validate every seed of ``spec`` (a net of NETS).
 
-    Returns one result record per seed (docs/ledger.md): eval_loss = the mean
-    validation MSE after the last epoch, curve {epoch, train_loss, val_loss}.
-    ``on_update(epoch, row)`` is called after each epoch with per-member
-    lists (``row[key][k]``); it may raise to stop the job.
+    Returns one record per seed: eval_loss = the mean validation MSE after the
+    last epoch, curve {epoch, train_loss, val_loss}. ``on_update(epoch, row)``
+    is called after each epoch with per-member lists (``row[key][k]``); it may
+    raise to stop the job.
     """
-    opts = TrackingOptions.from_dict(spec.task_options)
-    if opts.epochs < 1:
-        raise ValueError(f"epochs must be >= 1, got {opts.epochs}")
+    opts = TrackingConfig.from_dict(spec.task_options)
+    check_ranges(opts, "task_options.")
     device = torch.device(spec.device)
     k = len(spec.seeds)
-    train, val = (d.to(device) for d in make_dataset(opts))
-    zero_loss = float(val.double().square().mean())
+    train_set, val_set = (d.to(device) for d in make_dataset(opts))
+    zero_loss = float(val_set.double().square().mean())
     model = build_tracking_model(spec, opts).to(device)
     opt = MemberAdam(list(model.parameters()), torch.full((k,), opts.learning_rate, device=device))
-    batch_gens = member_generators(spec.seeds, "cpu", salt=BATCH_SALT)
+    batch_gens = member_generators(spec.seeds, "cpu", salt=Stream.BATCH_ORDER)
     active = torch.ones(k, dtype=torch.bool, device=device)
     reasons: list[str | None] = [None] * k
     curve: dict[str, list] = {"epoch": [], "train_loss": [], "val_loss": []}
@@ -350,11 +345,11 @@ def run_tracking(spec: RunSpec, on_update: Callable[[int, dict], None] | None = 
         t0 = time.perf_counter()
         perms = torch.stack([torch.randperm(opts.train_signals, generator=g) for g in batch_gens]).to(device)
         was_active = active.clone()
-        train_loss = train_epoch(model, opt, train, perms, opts, active)
-        _sync(device)
+        train_loss = train_epoch(model, opt, train_set, perms, opts, active)
+        synchronize(device)
         t1 = time.perf_counter()
-        val_loss = validate(model, val, opts)
-        _sync(device)
+        val_loss = validate(model, val_set, opts)
+        synchronize(device)
         train_seconds += t1 - t0
         eval_seconds += time.perf_counter() - t1
         bad_val = ~torch.isfinite(val_loss) & active
@@ -373,36 +368,19 @@ def run_tracking(spec: RunSpec, on_update: Callable[[int, dict], None] | None = 
     if spec.checkpoint:
         torch.save({"spec": spec.to_dict(), "model": model.state_dict()}, spec.checkpoint)
 
-    final_val = curve["val_loss"][-1]
-    decays = model.decays()
-    widths = model.widths()
-    n_params = model.n_params()
-    records = []
-    for m, seed in enumerate(spec.seeds):
-        ok = bool(active[m])
-        metrics: dict[str, Any] = {"members": k, "epochs_done": len(curve["epoch"]),
-                                   # the loss of predicting 0 everywhere: the level a net must beat
-                                   "zero_prediction_loss": zero_loss}
+    decays, widths = model.decays(), model.widths()
+    metrics: list[dict[str, Any]] = []
+    for m in range(k):
+        # zero_prediction_loss: the loss of predicting 0 everywhere, the level a net must beat
+        metrics.append({"members": k, "epochs_done": len(curve["epoch"]), "zero_prediction_loss": zero_loss})
         if decays is not None:
-            metrics.update({f"decay_{i}": float(b) for i, b in enumerate(decays[m].tolist())})
-            metrics.update({f"width_{i}": float(w) for i, w in enumerate(widths[m].tolist())})
-        records.append({
-            "seed": seed,
-            "status": "ok" if ok else "diverged",
-            "reason": None if ok else reasons[m],
-            "eval_return": None,
-            "eval_return_best": None,
-            "eval_loss": _finite_or_none(final_val[m]) if ok else None,
-            "train_seconds": train_seconds,
-            "eval_seconds": eval_seconds,
-            "n_params": n_params,
-            "device": str(device),
-            "metrics": metrics,
-            "curve": {key: [r[m] for r in rows] for key, rows in curve.items()},
-        })
-    return records
+            metrics[m].update({f"decay_{i}": float(b) for i, b in enumerate(decays[m].tolist())})
+            metrics[m].update({f"width_{i}": float(w) for i, w in enumerate(widths[m].tolist())})
+    return member_records(spec.seeds, [bool(a) for a in active], reasons, curve, metrics,
+                          train_seconds=train_seconds, eval_seconds=eval_seconds, n_params=model.n_params(),
+                          device=str(device), eval_loss=curve["val_loss"][-1])
 
 
 def _floats(x: torch.Tensor) -> list[float | None]:
     """[K] tensor -> JSON-safe list (non-finite as None)."""
-    return [_finite_or_none(v) for v in x.tolist()]
+    return [finite_or_none(v) for v in x.tolist()]

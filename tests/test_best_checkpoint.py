@@ -78,8 +78,8 @@ def test_run_records_the_best_checkpoints_evaluation():
 def test_value_scaler_can_absorb_the_returns_only():
     """ppo.value_scaler_update=returns: after one update the value scaler's
     statistics are those of the bootstrapped returns alone (count 1 + T*N)."""
-    from runners.envs.base import member_generators
-    from runners.networks import build_model
+    from runners.rng import member_generators
+    from runners.models import build_model
     from runners.ppo import PPO, EpisodeTracker, compute_gae
     from runners.tasks import make_env
 
@@ -105,7 +105,7 @@ def test_value_scaler_can_absorb_the_returns_only():
 
 def test_a_saved_checkpoint_re_evaluates_to_the_recorded_returns(tmp_path):
     """python -m runners evaluate: model and scalers restored, the same evaluation."""
-    from runners.run import evaluate_checkpoint
+    from runners.rl import evaluate_checkpoint
 
     path = str(tmp_path / "policy.pt")
     ppo = PPOConfig(envs=32, rollouts=8, updates=6, learning_epochs=2, checkpoint_interval=16, write_interval=8)

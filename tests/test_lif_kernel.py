@@ -9,7 +9,7 @@ import torch
 
 from runners import lif_kernel
 from runners.networks import LIF, SNN
-from runners.envs.base import member_generators
+from runners.rng import member_generators
 from runners.spec import SNNConfig
 from runners.surrogates import SURROGATES
 

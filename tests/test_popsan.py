@@ -12,8 +12,8 @@ import pytest
 import torch
 
 from runners import run_group
-from runners.envs.base import member_generators
-from runners.networks import build_model
+from runners.rng import member_generators
+from runners.models import build_model
 from runners.popsan import PopSAN, PopulationDecoder, PopulationEncoder, regular_spikes
 from runners.spec import PopSANConfig
 from runners.surrogates import spike

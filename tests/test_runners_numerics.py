@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from runners.envs.base import member_generators
+from runners.rng import member_generators
 from runners.networks import LIF, SNN, StackedLinear
 from runners.optim import MemberAdam, kl_adaptive
 from runners.ppo import compute_gae, gaussian_log_prob

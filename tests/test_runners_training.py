@@ -5,9 +5,9 @@ import pytest
 import torch
 
 from runners import PPOConfig, RunSpec, run_group
-from runners.envs.base import member_generators
+from runners.rng import member_generators
 from runners.envs.cartpole import Cartpole, CartpoleParams
-from runners.networks import build_model
+from runners.models import build_model
 from runners.ppo import PPO, EpisodeTracker
 from runners.spec import SNNConfig
 

@@ -8,11 +8,11 @@ import torch
 
 from runners import run_group
 from runners import tracking
-from runners.envs.base import member_generators
+from runners.rng import member_generators
 from runners.networks import LIF
 from runners.spec import RunSpec, SNNConfig
-from runners.tracking import (TrackingOptions, TrackingSNN, build_tracking_model, lsg_width, make_dataset,
-                              make_signals, run_tracking)
+from runners.tracking import (TrackingConfig, TrackingSNN, build_tracking_model, lsg_width, make_dataset,
+                              make_signals)
 
 torch.set_num_threads(1)
 
@@ -27,7 +27,7 @@ def tiny_spec(net="sg", seeds=(0,), topology=(8,), **opts) -> dict:
 
 
 def model(net="sg", seeds=(0,), topology=(8,)) -> TrackingSNN:
-    return build_tracking_model(RunSpec.from_dict(tiny_spec(net, seeds, topology)), TrackingOptions())
+    return build_tracking_model(RunSpec.from_dict(tiny_spec(net, seeds, topology)), TrackingConfig())
 
 
 # --- dataset -------------------------------------------------------------------
@@ -47,21 +47,21 @@ def test_signals_shape_ranges_and_formula():
 
 
 def test_dataset_default_sizes_and_seeding():
-    train, val = make_dataset(TrackingOptions())
+    train, val = make_dataset(TrackingConfig())
     assert train.shape == (512, 2000) and val.shape == (512, 2000)
     assert not torch.equal(train, val)
-    again, _ = make_dataset(TrackingOptions())
+    again, _ = make_dataset(TrackingConfig())
     assert torch.equal(train, again)
-    other, _ = make_dataset(TrackingOptions(data_seed=1))
+    other, _ = make_dataset(TrackingConfig(data_seed=1))
     assert not torch.allclose(train, other)
     # Resizing the training set leaves the validation set as it was.
-    _, val_small_train = make_dataset(TrackingOptions(train_signals=8))
+    _, val_small_train = make_dataset(TrackingConfig(train_signals=8))
     assert torch.equal(val, val_small_train)
 
 
 def test_unknown_option_raises():
     with pytest.raises(KeyError, match="task_options.epoch"):
-        TrackingOptions.from_dict({"epoch": 3})
+        TrackingConfig.from_dict({"epoch": 3})
 
 
 # --- networks ------------------------------------------------------------------
@@ -133,7 +133,7 @@ def test_lsg_decay_in_unit_interval_gets_gradient_and_width_follows():
 
 def test_lsg_readout_decay_can_stay_fixed():
     spec = RunSpec.from_dict(tiny_spec("lsg", learn_readout_decay=False))
-    m = build_tracking_model(spec, TrackingOptions.from_dict(spec.task_options))
+    m = build_tracking_model(spec, TrackingConfig.from_dict(spec.task_options))
     assert m.decays().shape == (1, 1)
     assert m.lifs()[-1].cfg.decay == 0.2
 
@@ -164,28 +164,28 @@ def test_record_shape_and_on_update():
         assert 0 < r["metrics"]["decay_0"] < 1
         # the predict-0 level Fig. 7 draws: the mean square of the validation signals
         from runners.tracking import make_dataset
-        val = make_dataset(TrackingOptions.from_dict(tiny_spec("lsg")["task_options"]))[1]
+        val = make_dataset(TrackingConfig.from_dict(tiny_spec("lsg")["task_options"]))[1]
         assert r["metrics"]["zero_prediction_loss"] == pytest.approx(float(val.double().square().mean()))
 
 
 @pytest.mark.parametrize("net", ["sg", "lsg"])
 def test_tiny_network_learns(net):
-    curve = run_tracking(RunSpec.from_dict(tiny_spec(net, topology=(16,), epochs=4, learning_rate=1e-2)))[0]["curve"]
+    curve = run_group(RunSpec.from_dict(tiny_spec(net, topology=(16,), epochs=4, learning_rate=1e-2)))[0]["curve"]
     assert curve["val_loss"][-1] < 0.7 * curve["val_loss"][0]
 
 
 @pytest.mark.parametrize("window", [0, 25])
 def test_member_of_a_group_equals_a_single_run(window):
-    pair = run_tracking(RunSpec.from_dict(tiny_spec("lsg", seeds=(3, 5), window=window)))
-    alone = run_tracking(RunSpec.from_dict(tiny_spec("lsg", seeds=(5,), window=window)))
+    pair = run_group(RunSpec.from_dict(tiny_spec("lsg", seeds=(3, 5), window=window)))
+    alone = run_group(RunSpec.from_dict(tiny_spec("lsg", seeds=(5,), window=window)))
     assert pair[1]["curve"]["val_loss"] == pytest.approx(alone[0]["curve"]["val_loss"], rel=1e-6)
     assert pair[1]["curve"]["train_loss"] == pytest.approx(alone[0]["curve"]["train_loss"], rel=1e-6)
     assert pair[0]["curve"]["val_loss"] != pytest.approx(pair[1]["curve"]["val_loss"], rel=1e-6)
 
 
 def test_truncated_window_takes_more_steps():
-    whole = run_tracking(RunSpec.from_dict(tiny_spec(learning_rate=1e-2)))[0]["curve"]["val_loss"]
-    windowed = run_tracking(RunSpec.from_dict(tiny_spec(learning_rate=1e-2, window=20)))[0]["curve"]["val_loss"]
+    whole = run_group(RunSpec.from_dict(tiny_spec(learning_rate=1e-2)))[0]["curve"]["val_loss"]
+    windowed = run_group(RunSpec.from_dict(tiny_spec(learning_rate=1e-2, window=20)))[0]["curve"]["val_loss"]
     assert windowed != pytest.approx(whole)
 
 
@@ -203,9 +203,9 @@ def test_diverged_member_is_isolated(monkeypatch):
 
     poisoned.calls = 0
     monkeypatch.setattr(tracking, "member_mse", poisoned)
-    bad, good = run_tracking(RunSpec.from_dict(tiny_spec(seeds=(0, 1))))
+    bad, good = run_group(RunSpec.from_dict(tiny_spec(seeds=(0, 1))))
     monkeypatch.setattr(tracking, "member_mse", mse)
-    alone = run_tracking(RunSpec.from_dict(tiny_spec(seeds=(1,))))[0]
+    alone = run_group(RunSpec.from_dict(tiny_spec(seeds=(1,))))[0]
     assert bad["status"] == "diverged" and "training loss in epoch 1" in bad["reason"] and bad["eval_loss"] is None
     assert good["status"] == "ok"
     assert good["curve"]["val_loss"] == pytest.approx(alone["curve"]["val_loss"], rel=1e-6)
@@ -218,7 +218,7 @@ def test_tracking_grid_job_runs_end_to_end():
 
     cfg = load(["+experiment=tracking_grid", "seeds=2", "seeds_per_job=2", "task.options.train_signals=16",
                 "task.options.val_signals=8", "task.options.samples=30", "task.options.epochs=1"])
-    TrackingOptions.from_dict(load(["+experiment=tracking_grid"]).task.options)  # the full-size options parse
+    TrackingConfig.from_dict(load(["+experiment=tracking_grid"]).task.options)  # the full-size options parse
     job = next(j for j in expand(cfg) if j.net == "lsg" and j.topology == (2, 2))
     recs = run_group(job.spec)
     assert [r["seed"] for r in recs] == [0, 1] and all(r["status"] == "ok" for r in recs)
@@ -262,7 +262,7 @@ def test_the_four_arms_differ_in_one_thing_each():
 
 def test_learned_decay_and_width_are_recorded_per_layer():
     """The report's table of what LSG learned reads decay_i / width_i from each run's metrics."""
-    rec = run_tracking(RunSpec.from_dict(tiny_spec("lsg_fixed", topology=(4, 3), epochs=1)))[0]
+    rec = run_group(RunSpec.from_dict(tiny_spec("lsg_fixed", topology=(4, 3), epochs=1)))[0]
     m = rec["metrics"]
     assert {"decay_0", "decay_1", "decay_2", "width_0", "width_1"} <= set(m)
     assert m["width_0"] == pytest.approx(2 * 0.5 * (1 + 0.2 ** 2) ** 0.5)

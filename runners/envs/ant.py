@@ -54,6 +54,7 @@ from dataclasses import dataclass
 import mujoco
 import torch
 
+from ..rng import Stream, uniform
 from .mujoco_env import MujocoEnv, parse_options
 
 ASSET = os.path.join(os.path.dirname(__file__), "assets", "nv_ant.xml")
@@ -174,7 +175,7 @@ class Ant(MujocoEnv):
 
     obs_dim = 60
     act_dim = 8
-    salt = 43
+    salt = Stream.ANT
 
     def __init__(self, seeds: list[int], envs: int, device="cpu",
                  max_episode_steps: int | None = None, params: AntParams | None = None,
@@ -199,8 +200,6 @@ class Ant(MujocoEnv):
         self.prev_potentials = torch.zeros(shape, dtype=torch.float64, device=dev)
 
     def _initial_state(self):
-        from .base import uniform
-
         p, dev, fdt = self.p, self.sim.device, self.sim.dtype
         pos = uniform(self.gens, (self.envs, 8), -p.reset_pos_noise, p.reset_pos_noise, dev).to(fdt)
         vel = uniform(self.gens, (self.envs, 8), -p.reset_vel_noise, p.reset_vel_noise, dev).to(fdt)
@@ -232,5 +231,3 @@ def make(seeds: list[int], envs: int, device="cpu", **options) -> Ant:
     options of :class:`MujocoEnv` (backend, nthread, dtype, warp_device, ...)."""
     return Ant(seeds, envs, device, **parse_options(options))
 
-
-make_env = make

@@ -29,6 +29,7 @@ import os
 import mujoco
 import torch
 
+from ..rng import Stream
 from .mujoco_env import MujocoEnv, parse_options
 
 FRAME_SKIP = 5
@@ -75,7 +76,7 @@ class AntV4(MujocoEnv):
 
     obs_dim = 27
     act_dim = 8
-    salt = 41
+    salt = Stream.ANT_V4
 
     def __init__(self, seeds: list[int], envs: int, device="cpu",
                  max_episode_steps: int = MAX_EPISODE_STEPS, **backend_options):
@@ -123,5 +124,3 @@ def make(seeds: list[int], envs: int, device="cpu", **options) -> AntV4:
     options of :class:`MujocoEnv` (backend, nthread, dtype, warp_device, ...)."""
     return AntV4(seeds, envs, device, **parse_options(options))
 
-
-make_env = make

@@ -2,7 +2,7 @@
 
 All tensors live on ``env.device`` and carry a leading ``[members, envs]``
 pair of dimensions: member k (one seed of a stacked group) owns its own
-environments and its own random stream, so member k of a K-member env behaves
+environments and its own random stream (runners/rng.py), so member k of a K-member env behaves
 exactly like a 1-member env built with the same seed.
 
 Auto-reset: when an environment's episode ends (terminated or truncated), the
@@ -46,23 +46,3 @@ class BatchedEnv(Protocol):
         truncated [M, N] bool), with auto-reset as described in the module doc.
         """
         ...
-
-
-def member_generators(seeds: list[int], device: torch.device | str, salt: int) -> list[torch.Generator]:
-    """One torch.Generator per member, seeded from (seed, salt) so that the
-    environment's and the network's streams of one member are independent."""
-    gens = []
-    for s in seeds:
-        g = torch.Generator(device=device)
-        g.manual_seed(int(s) * 1_000_003 + salt)
-        gens.append(g)
-    return gens
-
-
-def uniform(gens: list[torch.Generator], shape: tuple[int, ...], low: float, high: float,
-            device: torch.device | str) -> torch.Tensor:
-    """[members, *shape] uniform draws, member k from its own generator."""
-    out = torch.empty((len(gens), *shape), device=device)
-    for k, g in enumerate(gens):
-        out[k].uniform_(low, high, generator=g)
-    return out

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .base import member_generators, uniform
+from ..rng import Stream, member_generators, uniform
 
 
 @dataclass
@@ -61,7 +61,7 @@ class Cartpole:
         self.members, self.envs = len(seeds), envs
         self.device = torch.device(device)
         self.max_episode_steps = self.p.max_episode_steps
-        self.gens = member_generators(seeds, self.device, salt=1)
+        self.gens = member_generators(seeds, self.device, salt=Stream.CARTPOLE)
         shape = (self.members, envs)
         self.state = torch.zeros(*shape, 4, device=self.device)  # x, x_dot, th, th_dot
         self.steps = torch.zeros(shape, dtype=torch.long, device=self.device)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import torch
 
-from .base import member_generators
+from ..rng import Stream, member_generators
 from .mujoco_backend import make_backend
 
 
@@ -40,7 +40,7 @@ class MujocoEnv:
 
     obs_dim: int
     act_dim: int
-    salt: int
+    salt: Stream
 
     def __init__(self, model, seeds: list[int], envs: int, device, nstep: int,
                  max_episode_steps: int, backend: str = "cpu", nthread: int = 0,
@@ -54,7 +54,7 @@ class MujocoEnv:
         self.sim = make_backend(model, self.members * envs, nstep, backend, nthread, self.device,
                                 warp_device=warp_device, nconmax=nconmax, njmax=njmax)
         # Reset noise is drawn where the physics lives, so a Warp env never
-        # moves it across devices; the streams are per member (base.py).
+        # moves it across devices; the streams are per member (runners/rng.py).
         self.gens = member_generators(seeds, self.sim.device, salt=self.salt)
         shape = (self.members, envs)
         self.steps = torch.zeros(shape, dtype=torch.long, device=self.sim.device)

@@ -1,0 +1,118 @@
+"""The trainer of the RL tasks (cartpole, ant, ant_v4): PPO on K stacked members.
+
+:func:`train` is the registry's trainer (runners/tasks.py): the batched env
+of the task, the actor-critic of ``spec.net`` and :class:`runners.ppo.PPO`,
+trained for ``ppo.updates`` updates, then the deterministic evaluation of
+the final policy and of the best checkpoint. :func:`evaluate_checkpoint`
+repeats that evaluation from a saved checkpoint.
+"""
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable
+
+import torch
+
+from .models import build_model
+from .ppo import PPO, BestCheckpoint, train as train_ppo
+from .record import RunRecord, member_records
+from .rng import EVAL_SEED_OFFSET, Stream, member_generators
+from .spec import RunSpec
+from .tasks import make_env
+from .timing import synchronize
+
+
+def build_agent(spec: RunSpec, env_obs_dim: int, env_act_dim: int, device: torch.device) -> PPO:
+    """The PPO agent of ``spec``: model (stream INIT, built on the CPU, then
+    moved) and action noise (stream ACTIONS, on ``device``)."""
+    model = build_model(spec.net, len(spec.seeds), env_obs_dim, env_act_dim, spec.topology,
+                        member_generators(spec.seeds, "cpu", salt=Stream.INIT), spec.snn, spec.popsan).to(device)
+    return PPO(model, spec.ppo, env_obs_dim, device, member_generators(spec.seeds, device, salt=Stream.ACTIONS))
+
+
+def train(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -> list[RunRecord]:
+    """Train and evaluate every seed of ``spec``; one record per seed.
+
+    ``on_update(update, row)`` is called after each PPO update with per-member
+    lists (``row[key][k]``); it may raise to stop the job (e.g. a pruner).
+    """
+    device = torch.device(spec.device)
+    cfg = spec.ppo
+    env = make_env(spec.task, spec.seeds, cfg.envs, device, **spec.task_options)
+    agent = build_agent(spec, env.obs_dim, env.act_dim, device)
+
+    k = len(spec.seeds)
+    best = BestCheckpoint(k, cfg.checkpoint_interval, cfg.write_interval, cfg.rollouts) \
+        if cfg.checkpoint_interval > 0 else None
+
+    t0 = time.perf_counter()
+    curve = train_ppo(agent, env, on_update, best)
+    synchronize(device)
+    train_seconds = time.perf_counter() - t0
+
+    eval_returns = [math.nan] * k
+    best_returns = [math.nan] * k
+    eval_seconds = best_seconds = 0.0
+    final = {part: {key: v.detach().clone() for key, v in sd.items()} for part, sd in agent.state_dicts().items()}
+    if cfg.eval:
+        t0 = time.perf_counter()
+        eval_returns = evaluate(agent, spec, device)
+        eval_seconds = time.perf_counter() - t0
+        if best is not None and best.state is not None:
+            # Same evaluation envs and initial states as the final policy's.
+            t0 = time.perf_counter()
+            agent.load_state_dicts(best.state)
+            best_returns = evaluate(agent, spec, device)
+            agent.load_state_dicts(final)
+            best_seconds = time.perf_counter() - t0
+
+    if spec.checkpoint:
+        torch.save({"spec": spec.to_dict(), **final,
+                    "best": best.state if best is not None else None}, spec.checkpoint)
+
+    has_best = [best is not None and best.update[m] is not None for m in range(k)]
+    metrics = [{"members": k, "updates_done": len(curve["update"]),
+                "best_update": best.update[m] if has_best[m] else None,
+                "best_score": float(best.score[m]) if has_best[m] else None,
+                "eval_best_seconds": best_seconds} for m in range(k)]
+    return member_records(
+        spec.seeds, [bool(a) for a in agent.active], agent.reasons, curve, metrics,
+        train_seconds=train_seconds, eval_seconds=eval_seconds, n_params=agent.model.n_params(), device=str(device),
+        eval_return=eval_returns,
+        # skrl's best_agent: a run that diverged after its best checkpoint still has one.
+        eval_return_best=[best_returns[m] if has_best[m] else None for m in range(k)])
+
+
+def evaluate_checkpoint(path: str, which: str = "final", eval_envs: int = 0) -> list[float]:
+    """Re-evaluate a checkpoint written by :func:`train` (``spec.checkpoint``):
+    model and scalers restored, the same evaluation as the run's. Returns the
+    mean evaluation return per seed; with the run's own env count it equals the
+    recorded ``eval_return`` (``which="best"``: ``eval_return_best``) exactly.
+    ``eval_envs`` > 0 evaluates on that many environments instead."""
+    if which not in ("final", "best"):
+        raise ValueError(f"which: '{which}'; allowed: final, best")
+    saved = torch.load(path, map_location="cpu", weights_only=False)
+    spec = RunSpec.from_dict(saved["spec"])
+    state = saved if which == "final" else saved.get("best")
+    if state is None:
+        raise ValueError(f"{path} holds no best checkpoint (the run had none, or ppo.checkpoint_interval=0)")
+    if eval_envs > 0:
+        spec.ppo.eval_envs = eval_envs
+    device = torch.device(spec.device)
+    env = make_env(spec.task, spec.seeds, 1, device, **spec.task_options)
+    agent = build_agent(spec, env.obs_dim, env.act_dim, device)
+    agent.load_state_dicts({part: state[part] for part in ("model", "obs_scaler", "value_scaler")})
+    return evaluate(agent, spec, device)
+
+
+def evaluate(agent: PPO, spec: RunSpec, device: torch.device) -> list[float]:
+    """Mean evaluation return per member of the agent's current policy, on a
+    fresh set of evaluation envs (member seeds + EVAL_SEED_OFFSET: the same
+    initial states on every call)."""
+    cfg = spec.ppo
+    env = make_env(spec.task, [s + EVAL_SEED_OFFSET for s in spec.seeds], cfg.eval_envs or cfg.envs,
+                   device, **spec.task_options)
+    returns = agent.evaluate(env).tolist()
+    synchronize(device)
+    return returns
