@@ -5,7 +5,7 @@
 defaults:
   - sweep_schema          # structured config (sweep/config.py): types + allowed keys
   - task: cartpole
-  - ppo: ${task}          # the chosen task's PPO settings (SPEC §3)
+  - optional ppo: ${task} # the chosen task's PPO settings (SPEC §3); tracking has none (not PPO)
   - snn: default
   - popsan: default
   - grid: paper

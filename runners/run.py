@@ -12,8 +12,8 @@ from typing import Callable
 
 import torch
 
+from . import tasks
 from .spec import RunSpec
-from .tasks import trainer
 
 
 def run_group(spec: RunSpec | dict, on_update: Callable[[int, dict], None] | None = None) -> list[dict]:
@@ -27,4 +27,4 @@ def run_group(spec: RunSpec | dict, on_update: Callable[[int, dict], None] | Non
         spec = RunSpec.from_dict(spec)
     if spec.threads > 0:
         torch.set_num_threads(spec.threads)
-    return [record.to_dict() for record in trainer(spec.task)(spec, on_update)]
+    return [record.to_dict() for record in tasks.trainer(spec.task)(spec, on_update)]

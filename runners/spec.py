@@ -189,9 +189,10 @@ class RunSpec:
     """One job: the same (task, net, topology) trained for several seeds at once."""
 
     task: str = "cartpole"
-    """Task name, one of ``runners.tasks.TASKS``."""
+    """Task name, a key of ``runners.tasks.REGISTRY``."""
     net: str = "ann"
-    """Network type: ann | snn | popsan (tracking: sg | lsg)."""
+    """Network type: ``runners.models.NETS`` (ann | snn | popsan) for the RL tasks,
+    ``runners.tracking.NETS`` for tracking."""
     topology: list[int] = field(default_factory=lambda: [64])
     """Hidden widths, e.g. [256, 128, 64]."""
     seeds: list[int] = field(default_factory=lambda: [0])
@@ -204,7 +205,9 @@ class RunSpec:
     snn: SNNConfig = field(default_factory=SNNConfig)
     popsan: PopSANConfig = field(default_factory=PopSANConfig)
     task_options: dict[str, Any] = field(default_factory=dict)
-    """Task-specific options passed to the task factory (e.g. backend, nthread)."""
+    """Task-specific options, their schema named in the task's registry entry
+    (runners/tasks.py): the env's for the RL tasks (e.g. backend, nthread),
+    ``TrackingConfig``'s for tracking."""
     checkpoint: str = ""
     """If set, save the trained members' parameters to this torch file."""
 

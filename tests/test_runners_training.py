@@ -8,7 +8,7 @@ from runners import PPOConfig, RunSpec, run_group
 from runners.rng import member_generators
 from runners.envs.cartpole import Cartpole, CartpoleParams
 from runners.models import build_model
-from runners.ppo import PPO, EpisodeTracker
+from runners.ppo import PPO, Batch, EpisodeTracker
 from runners.spec import SNNConfig
 
 torch.set_num_threads(1)
@@ -145,8 +145,8 @@ def test_update_recomputes_the_rollout_from_stored_state(bptt):
     seq = agent._sequences
     zeros = torch.zeros_like(seq(roll.log_prob))
     with torch.no_grad():
-        losses = agent._loss(seq(roll.obs), seq(roll.state)[0], seq(roll.dones), seq(roll.actions),
-                             seq(roll.log_prob), zeros, zeros, zeros)
+        losses = agent.loss(Batch(seq(roll.obs), seq(roll.state)[0], seq(roll.dones), seq(roll.actions),
+                                  seq(roll.log_prob), zeros, zeros, zeros))
     assert losses["kl"].abs().max() < 1e-6
 
 

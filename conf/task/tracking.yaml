@@ -1,6 +1,8 @@
 # Multimodal tracking, self-supervised (SPEC §4, paper Fig. 7). SG vs LSG
-# instead of ANN vs SNN. The option names below are passed to the runner as
-# RunSpec.task_options; the tracking issue (7) owns them.
+# instead of ANN vs SNN. The options below are the tracking trainer's settings,
+# passed to the runner as RunSpec.task_options and typed there as
+# runners.tracking.TrackingConfig (a docstring and range per field); the
+# tracking issue (7) owns them. Tracking is not PPO: there is no conf/ppo/tracking.yaml.
 name: tracking
 nets: [sg, sg_wide, lsg, lsg_fixed]  # runners/tracking.py NETS; the paper has sg and lsg
 options:
