@@ -343,12 +343,13 @@ class PPO:
         # skrl: in the first epoch the observation scaler absorbs each minibatch
         # just before that minibatch is scaled and used (a generator, so each
         # absorb follows the previous minibatch's step) ...
-        n_steps = self._epoch((self._absorb_obs(batch.samples(sl)) for sl in minibatches), bs, sums)
+        self._epoch((self._absorb_obs(batch.samples(sl)) for sl in minibatches), bs, sums)
         # ... after which it is fixed: the whole rollout is scaled once.
         scaled = batch._replace(obs=self._normalize_obs(batch.obs))
         for _ in range(cfg.learning_epochs - 1):
-            n_steps += self._epoch((scaled.samples(sl) for sl in minibatches), bs, sums)
+            self._epoch((scaled.samples(sl) for sl in minibatches), bs, sums)
         self._check_params()
+        n_steps = cfg.learning_epochs * cfg.mini_batches
         out = {key: v / n_steps for key, v in sums.items()}
         out["lr"] = self.opt.lr.clone()
         return out
@@ -359,16 +360,15 @@ class PPO:
         self.obs_scaler.update(mb.obs.transpose(0, 1).reshape(k, -1, mb.obs.shape[-1]))
         return mb._replace(obs=self._normalize_obs(mb.obs))
 
-    def _epoch(self, minibatches: Iterable[Batch], bs: int, sums: dict[str, torch.Tensor]) -> int:
+    def _epoch(self, minibatches: Iterable[Batch], bs: int, sums: dict[str, torch.Tensor]) -> None:
         """One optimizer step per minibatch (scaled observations, ``bs``
         sequences), then the KL-adaptive learning-rate step on the epoch's mean
-        KL. Adds each step's losses to ``sums`` [K]; returns the steps taken."""
+        KL. Adds each step's losses to ``sums`` [K]."""
         cfg = self.cfg
         k = self.model.members
         budget = cfg.chunk_samples or (8192 if torch.device(self.device).type == "cpu" else 0)
         chunk = max(1, budget // (k * cfg.bptt)) if budget > 0 else bs
         epoch_kl = torch.zeros(k, device=self.device)
-        steps = 0
         for mb in minibatches:
             self.opt.zero_grad()
             # Gradient accumulation over chunks of the minibatch: the same
@@ -389,9 +389,7 @@ class PPO:
             if cfg.grad_norm_clip > 0:
                 self.opt.clip_grad_norm(cfg.grad_norm_clip)
             self.opt.step(self.active)
-            steps += 1
         self.opt.lr = kl_adaptive(self.opt.lr, epoch_kl / cfg.mini_batches, cfg.kl_target, cfg.lr_min, cfg.lr_max)
-        return steps
 
     def _normalize_obs(self, obs: torch.Tensor) -> torch.Tensor:
         """[L, K, B, obs_dim] raw -> scaled with the current statistics."""
