@@ -16,6 +16,8 @@ import importlib
 from dataclasses import dataclass
 from typing import Any, Callable
 
+from .spec import check_ranges, dataclass_from_dict
+
 
 @dataclass(frozen=True)
 class Task:
@@ -68,11 +70,16 @@ def option_names(task: str) -> tuple[str, ...]:
 
 
 def check_options(task: str, options: dict) -> None:
-    """ValueError naming the first option ``task`` does not accept, and what it accepts."""
+    """ValueError naming the first option ``task`` does not accept, and what it
+    accepts; then, for a schema with ranges (``spec.within``, e.g. tracking's
+    TrackingConfig), the first value outside its range."""
     allowed = option_names(task)
     for key in sorted(options):
         if key not in allowed:
             raise ValueError(f"task.options.{key}: unknown option of task {task}; allowed: {', '.join(allowed)}")
+    schema = resolve(get(task).options)
+    if dataclasses.is_dataclass(schema):
+        check_ranges(dataclass_from_dict(schema, dict(options)), "task.options.")
 
 
 def make_env(task: str, seeds: list[int], envs: int, device="cpu", **options):

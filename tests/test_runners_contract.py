@@ -65,6 +65,11 @@ def test_registry_names_a_trainer_and_options_for_every_task():
         tasks.make_env("tracking", [0], 1)
     with pytest.raises(ValueError, match="task.options.epoch: unknown option of task tracking"):
         tasks.check_options("tracking", {"epoch": 3})
+    # the ranges are TrackingConfig's own, checked where the sweep checks the options
+    with pytest.raises(ValueError, match=r"task.options.epochs: 0; allowed: >= 1"):
+        tasks.check_options("tracking", {"epochs": 0})
+    tasks.check_options("tracking", {"epochs": 1, "window": 0})
+    tasks.check_options("cartpole", {"pole_mass": 2.0})
 
 
 def test_run_group_dispatches_through_the_registry(monkeypatch):
