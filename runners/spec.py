@@ -53,7 +53,6 @@ def check_ranges(obj, prefix: str = "") -> None:
             raise ValueError(f"{prefix}{f.name}: {value!r}; allowed: {describe_range(rng)}")
 
 
-NETS = ("ann", "snn", "popsan")
 SURROGATES = ("rectangular", "polynomial", "sigmoid", "gaussian")
 RESETS = ("hard", "soft")
 VALUE_SCALER_UPDATES = ("values_and_returns", "returns")
@@ -190,9 +189,10 @@ class RunSpec:
     """One job: the same (task, net, topology) trained for several seeds at once."""
 
     task: str = "cartpole"
-    """Task name, one of ``runners.tasks.TASKS``."""
+    """Task name, a key of ``runners.tasks.REGISTRY``."""
     net: str = "ann"
-    """Network type: ann | snn | popsan (tracking: sg | lsg)."""
+    """Network type: ``runners.models.NETS`` (ann | snn | popsan) for the RL tasks,
+    ``runners.tracking.NETS`` for tracking."""
     topology: list[int] = field(default_factory=lambda: [64])
     """Hidden widths, e.g. [256, 128, 64]."""
     seeds: list[int] = field(default_factory=lambda: [0])
@@ -205,20 +205,25 @@ class RunSpec:
     snn: SNNConfig = field(default_factory=SNNConfig)
     popsan: PopSANConfig = field(default_factory=PopSANConfig)
     task_options: dict[str, Any] = field(default_factory=dict)
-    """Task-specific options passed to the task factory (e.g. backend, nthread)."""
+    """Task-specific options, their schema named in the task's registry entry
+    (runners/tasks.py): the env's for the RL tasks (e.g. backend, nthread),
+    ``TrackingConfig``'s for tracking."""
     checkpoint: str = ""
     """If set, save the trained members' parameters to this torch file."""
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "RunSpec":
         """Build a spec from a plain (possibly nested) dict; unknown keys raise."""
-        return _from_dict(cls, d, "")
+        return dataclass_from_dict(cls, d)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
 
-def _from_dict(cls, d: dict[str, Any], prefix: str):
+def dataclass_from_dict(cls, d: dict[str, Any], prefix: str = ""):
+    """``cls(**d)`` for a dataclass ``cls``, nested config dataclasses built from
+    nested dicts; an unknown key raises KeyError naming it (``prefix`` + key)
+    and the allowed keys, so a typo in a config is never silently ignored."""
     names = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(d) - set(names))
     if unknown:
@@ -228,7 +233,7 @@ def _from_dict(cls, d: dict[str, Any], prefix: str):
     kwargs = {}
     for k, v in d.items():
         sub = _NESTED.get(names[k].type) if isinstance(names[k].type, str) else None
-        kwargs[k] = _from_dict(sub, v, f"{prefix}{k}.") if sub and isinstance(v, dict) else v
+        kwargs[k] = dataclass_from_dict(sub, v, f"{prefix}{k}.") if sub and isinstance(v, dict) else v
     return cls(**kwargs)
 
 
