@@ -12,10 +12,16 @@ import torch
 
 
 class MemberAdam:
-    def __init__(self, params: list[torch.Tensor], lr: torch.Tensor, betas=(0.9, 0.999), eps=1e-8):
-        """params: tensors with leading dim K; lr: [K] learning rates."""
+    def __init__(self, params: list[torch.Tensor], lr: torch.Tensor, betas=(0.9, 0.999), eps=1e-8,
+                 lr_scale: list[float] | None = None):
+        """params: tensors with leading dim K; lr: [K] learning rates;
+        lr_scale: one factor per parameter on ``lr`` (a second learning rate
+        for some parameters, e.g. a critic's), default 1 for all."""
         self.params = list(params)
         self.lr = lr.clone()
+        self.lr_scale = list(lr_scale) if lr_scale is not None else [1.0] * len(self.params)
+        if len(self.lr_scale) != len(self.params):
+            raise ValueError(f"lr_scale: {len(self.lr_scale)} factors for {len(self.params)} parameters")
         self.b1, self.b2 = betas
         self.eps = eps
         self.t = 0
@@ -67,7 +73,8 @@ class MemberAdam:
         torch._foreach_add_(denom, self.eps)
         upd = torch._foreach_div(m, denom)
         step = self.lr / bc1
-        torch._foreach_mul_(upd, [step.view(s) for s in views])
+        scales = [self.lr_scale[i] for i in live]
+        torch._foreach_mul_(upd, [step.view(s) if c == 1.0 else (step * c).view(s) for s, c in zip(views, scales)])
         if masked:
             upd = [torch.where(active.view(s), u, torch.zeros_like(u)) for u, s in zip(upd, views)]
         torch._foreach_sub_(params, upd)

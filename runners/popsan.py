@@ -20,11 +20,17 @@ One forward, for obs [K, B, obs_dim] (already scaled by PPO's running scaler):
        s[t] = [v[t] > threshold]
 3. Decoder. Firing rate of each output neuron over the T ticks; action j's mean
    is tanh(w_j . rate_j + b_j) over its own population only (Tang's grouped
-   ``Conv1d(A, A, out_pop, groups=A)``). PPO samples around this mean with the
-   shared state-independent log-std (init 0), like for the other nets: that
-   Gaussian head is our PPO adaptation (SPEC §5); Tang's published code is
-   TD3/SAC/DDPG, whose deterministic actor ends in the same tanh.
-4. Critic. ReLU MLP (widths ``PopSANConfig.critic``) on the scaled observation.
+   ``Conv1d(A, A, out_pop, groups=A)``). PPO samples around this mean with a
+   state-independent log-std (``PopSANConfig.log_std_init``: 0 like our other
+   nets; -0.5 in the authors' PPO code, ``popsan_drl/popsan_ppo/popsan.py``).
+4. Critic. ReLU MLP (widths ``PopSANConfig.critic``; [] = the actor's topology,
+   as the authors' PPO builds both from one ``hidden_size``) on the observation
+   as PPO scales it.
+
+Two PPO recipes train it (conf/experiment/antv4_popsan.yaml): the authors' own,
+from ``popsan_drl/popsan_ppo/ppo_cuda_norm.py`` (conf/ppo/popsan_authors.yaml:
+separate actor and critic learning rates, no scalers, 25 epochs of shuffled
+minibatches of 100), and ours (the task's ppo settings, as for our SNN).
 
 Pseudo-gradients, as in Tang et al.'s code (``popsan_drl/popsan_*/popsan.py``):
 
@@ -152,7 +158,7 @@ class PopSAN(MemberModel):
         cfg = cfg or PopSANConfig()
         self.members, self.obs_dim, self.act_dim, self.cfg = members, obs_dim, act_dim, cfg
         self.topology = check_topology(topology)
-        self.log_std = nn.Parameter(torch.zeros(members, act_dim))
+        self.log_std = nn.Parameter(torch.full((members, act_dim), float(cfg.log_std_init)))
         sizes = [obs_dim * cfg.pop_size, *self.topology]
         trunk = nn.ModuleList(StackedLinear(members, a, b, gens) for a, b in zip(sizes[:-1], sizes[1:]))
         actor = StackedLinear(members, sizes[-1], act_dim * cfg.out_pop, gens)
@@ -162,7 +168,7 @@ class PopSAN(MemberModel):
         # draw keeps every recorded PopSAN result reproducible from its seed.
         StackedLinear(members, sizes[-1], 1, gens)
         decoder = PopulationDecoder(members, act_dim, cfg.out_pop, gens)
-        critic_sizes = [obs_dim, *[int(w) for w in cfg.critic], 1]
+        critic_sizes = [obs_dim, *[int(w) for w in (cfg.critic or self.topology)], 1]
         critic = nn.ModuleList(StackedLinear(members, a, b, gens)
                                for a, b in zip(critic_sizes[:-1], critic_sizes[1:]))
         # Registered in this order (parameters(), state_dict keys): the
@@ -198,6 +204,10 @@ class PopSAN(MemberModel):
                 spikes.append(s)
             x = torch.stack(spikes, dim=1)
         return x.mean(1)
+
+    def critic_parameters(self) -> list[nn.Parameter]:
+        """The critic's own parameters (``ppo.critic_learning_rate`` applies to these)."""
+        return list(self.critic.parameters())
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         """obs: [K, B, obs_dim] -> critic value [K, B]."""

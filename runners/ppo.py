@@ -101,6 +101,15 @@ class Batch(NamedTuple):
         """The sequences ``sl`` of every field."""
         return Batch(self.obs[:, :, sl], self.state[:, sl], *(x[:, :, sl] for x in self[2:]))
 
+    def take(self, idx: torch.Tensor) -> "Batch":
+        """Member k's sequences ``idx[k]`` of every field; idx: [K, b] long."""
+        def along(x: torch.Tensor, dim: int) -> torch.Tensor:
+            shape = [1] * x.dim()
+            shape[dim - 1], shape[dim] = idx.shape
+            index = idx.view(shape).expand(*x.shape[:dim], idx.shape[1], *x.shape[dim + 1:])
+            return torch.gather(x, dim, index)
+        return Batch(along(self.obs, 2), along(self.state, 1), *(along(x, 2) for x in self[2:]))
+
 
 @dataclass
 class EpisodeTracker:
@@ -218,15 +227,22 @@ class BestCheckpoint:
 class PPO:
     """The agent: model, scalers, optimizer and per-member learning rates."""
 
-    def __init__(self, model: MemberModel, cfg: PPOConfig, obs_dim: int, device, gens: list[torch.Generator]):
+    def __init__(self, model: MemberModel, cfg: PPOConfig, obs_dim: int, device, gens: list[torch.Generator],
+                 shuffle_gens: list[torch.Generator] | None = None):
+        """gens: the members' action-noise generators; shuffle_gens: their
+        minibatch-order generators (CPU), needed with ``cfg.shuffle``."""
         self.model, self.cfg, self.device, self.gens = model, cfg, device, gens
+        if cfg.shuffle and shuffle_gens is None:
+            raise ValueError("ppo.shuffle needs the members' shuffle generators")
+        self.shuffle_gens = shuffle_gens
         k = model.members
-        self.obs_scaler = RunningScaler(k, obs_dim, device, clip=cfg.scaler_clip)
-        self.value_scaler = RunningScaler(k, 1, device, clip=cfg.scaler_clip)
+        self.obs_scaler = RunningScaler(k, obs_dim, device, clip=cfg.scaler_clip, enabled=cfg.state_scaler)
+        self.value_scaler = RunningScaler(k, 1, device, clip=cfg.scaler_clip, enabled=cfg.value_scaler)
         if cfg.value_scaler_update not in VALUE_SCALER_UPDATES:
             raise ValueError(f"ppo.value_scaler_update: '{cfg.value_scaler_update}'; "
                              f"allowed: {', '.join(VALUE_SCALER_UPDATES)}")
-        self.opt = MemberAdam(list(model.parameters()), torch.full((k,), cfg.learning_rate, device=device))
+        self.opt = MemberAdam(list(model.parameters()), torch.full((k,), cfg.learning_rate, device=device),
+                              lr_scale=self._lr_scale(model, cfg))
         self.active = torch.ones(k, dtype=torch.bool, device=device)
         self.reasons: list[str | None] = [None] * k
         self.loss = self._loss
@@ -338,16 +354,15 @@ class PPO:
             raise ValueError(f"ppo.mini_batches={cfg.mini_batches} must divide the "
                              f"{n_samples} sequences per rollout")
         bs = n_samples // cfg.mini_batches
-        minibatches = [slice(b * bs, (b + 1) * bs) for b in range(cfg.mini_batches)]
         sums = {key: torch.zeros(self.model.members, device=self.device) for key in ("policy_loss", "value_loss", "kl")}
         # skrl: in the first epoch the observation scaler absorbs each minibatch
         # just before that minibatch is scaled and used (a generator, so each
         # absorb follows the previous minibatch's step) ...
-        self._epoch((self._absorb_obs(batch.samples(sl)) for sl in minibatches), bs, sums)
+        self._epoch((self._absorb_obs(mb) for mb in self._minibatches(batch, bs)), bs, sums)
         # ... after which it is fixed: the whole rollout is scaled once.
         scaled = batch._replace(obs=self._normalize_obs(batch.obs))
         for _ in range(cfg.learning_epochs - 1):
-            self._epoch((scaled.samples(sl) for sl in minibatches), bs, sums)
+            self._epoch(iter(self._minibatches(scaled, bs)), bs, sums)
         self._check_params()
         n_steps = cfg.learning_epochs * cfg.mini_batches
         out = {key: v / n_steps for key, v in sums.items()}
@@ -390,6 +405,30 @@ class PPO:
                 self.opt.clip_grad_norm(cfg.grad_norm_clip)
             self.opt.step(self.active)
         self.opt.lr = kl_adaptive(self.opt.lr, epoch_kl / cfg.mini_batches, cfg.kl_target, cfg.lr_min, cfg.lr_max)
+
+    @staticmethod
+    def _lr_scale(model: MemberModel, cfg: PPOConfig) -> list[float]:
+        """Per parameter of ``model``: critic_learning_rate / learning_rate on the
+        critic's own parameters, 1 elsewhere."""
+        params = list(model.parameters())
+        if not cfg.critic_learning_rate:
+            return [1.0] * len(params)
+        critic = getattr(model, "critic_parameters", None)
+        if critic is None:
+            raise ValueError("ppo.critic_learning_rate needs a net with a critic of its own (popsan); "
+                             "ann and snn share the trunk between actor and critic")
+        own = {id(p) for p in critic()}
+        ratio = cfg.critic_learning_rate / cfg.learning_rate
+        return [ratio if id(p) in own else 1.0 for p in params]
+
+    def _minibatches(self, batch: Batch, bs: int) -> list[Batch]:
+        """One epoch's minibatches of ``bs`` sequences: contiguous slices, or
+        with ``cfg.shuffle`` a fresh per-member permutation of the sequences."""
+        n = self.cfg.mini_batches
+        if not self.cfg.shuffle:
+            return [batch.samples(slice(b * bs, (b + 1) * bs)) for b in range(n)]
+        perm = torch.stack([torch.randperm(n * bs, generator=g) for g in self.shuffle_gens]).to(batch.obs.device)
+        return [batch.take(perm[:, b * bs:(b + 1) * bs]) for b in range(n)]
 
     def _normalize_obs(self, obs: torch.Tensor) -> torch.Tensor:
         """[L, K, B, obs_dim] raw -> scaled with the current statistics."""

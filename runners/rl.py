@@ -25,10 +25,13 @@ from .timing import synchronize
 
 def build_agent(spec: RunSpec, env_obs_dim: int, env_act_dim: int, device: torch.device) -> PPO:
     """The PPO agent of ``spec``: model (stream INIT, built on the CPU, then
-    moved) and action noise (stream ACTIONS, on ``device``)."""
+    moved), action noise (stream ACTIONS, on ``device``) and, with
+    ``ppo.shuffle``, the minibatch order (stream SHUFFLE, on the CPU)."""
     model = build_model(spec.net, len(spec.seeds), env_obs_dim, env_act_dim, spec.topology,
                         member_generators(spec.seeds, "cpu", salt=Stream.INIT), spec.snn, spec.popsan).to(device)
-    return PPO(model, spec.ppo, env_obs_dim, device, member_generators(spec.seeds, device, salt=Stream.ACTIONS))
+    shuffle = member_generators(spec.seeds, "cpu", salt=Stream.SHUFFLE) if spec.ppo.shuffle else None
+    return PPO(model, spec.ppo, env_obs_dim, device, member_generators(spec.seeds, device, salt=Stream.ACTIONS),
+               shuffle_gens=shuffle)
 
 
 def train(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -> list[RunRecord]:

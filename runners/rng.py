@@ -32,6 +32,8 @@ class Stream(IntEnum):
     """Tracking: the training signals, seeded from ``data_seed`` rather than a member seed."""
     VAL_DATA = 6
     """Tracking: the validation signals, seeded from ``data_seed``."""
+    SHUFFLE = 7
+    """PPO's minibatch order when ``ppo.shuffle`` (runners/ppo.py)."""
     ANT_V4 = 41
     """Gymnasium Ant-v4's reset noise (runners/envs/ant_v4.py)."""
     ANT = 43

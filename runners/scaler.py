@@ -19,7 +19,10 @@ class RunningScaler:
     does not convert them again at every step.
     """
 
-    def __init__(self, members: int, size: int, device, clip: float = 5.0, eps: float = 1e-8):
+    def __init__(self, members: int, size: int, device, clip: float = 5.0, eps: float = 1e-8,
+                 enabled: bool = True):
+        """``enabled=False``: the identity (no statistics absorbed, no clip)."""
+        self.enabled = enabled
         self.mean = torch.zeros(members, size, device=device, dtype=torch.float64)
         self.var = torch.ones(members, size, device=device, dtype=torch.float64)
         self.count = torch.ones(members, 1, device=device, dtype=torch.float64)
@@ -28,6 +31,8 @@ class RunningScaler:
 
     def update(self, x: torch.Tensor) -> None:
         """x: [K, B, D]; every member's statistics absorb its own B samples."""
+        if not self.enabled:
+            return
         n = x.shape[1]
         b_mean = x.mean(dim=1).double()
         b_var = x.var(dim=1).double()
@@ -49,10 +54,14 @@ class RunningScaler:
 
     def normalize(self, x: torch.Tensor) -> torch.Tensor:
         """x: [K, ..., D] -> same shape, scaled with member k's statistics."""
+        if not self.enabled:
+            return x
         mean, std = self._stats(x)
         return ((x - mean) / (std + self.eps)).clamp(-self.clip, self.clip)
 
     def denormalize(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.enabled:
+            return x
         mean, std = self._stats(x)
         return std * x.clamp(-self.clip, self.clip) + mean
 

@@ -71,13 +71,22 @@ class PPOConfig:
     learning_epochs: int = within(1, default=8)
     """Passes over each rollout (>= 1)."""
     mini_batches: int = within(1, default=1)
-    """Contiguous time-major minibatches per epoch (divides envs * rollouts)."""
+    """Minibatches per epoch (divides envs * rollouts / bptt): contiguous
+    time-major slices, or a fresh per-member shuffle each epoch (``shuffle``)."""
+    shuffle: bool = False
+    """Minibatches from a per-member random permutation of the rollout's
+    sequences, drawn anew each epoch (SB3/CleanRL; PopSAN's PPO samples
+    minibatches at random). False: contiguous slices (skrl, SPEC §3)."""
     discount: float = within(0, 1, default=0.99)
     """Discount factor gamma in [0, 1]."""
     gae_lambda: float = within(0, 1, default=0.95)
     """GAE lambda in [0, 1]."""
     learning_rate: float = within(0, low_open=True, default=3e-4)
     """Initial Adam learning rate (> 0)."""
+    critic_learning_rate: float = within(0, default=0.0)
+    """The critic's learning rate where the net has a critic of its own
+    (popsan); 0 = ``learning_rate`` (one rate for all parameters, skrl). It
+    keeps its ratio to ``learning_rate`` under the KL-adaptive schedule."""
     kl_target: float = within(0, default=0.008)
     """KL-adaptive LR target: lr/1.5 above 2x, lr*1.5 below 1/2x; 0 disables."""
     lr_min: float = within(0, low_open=True, default=1e-6)
@@ -98,6 +107,13 @@ class PPOConfig:
     """Rewards are multiplied by this before GAE (skrl's rewards_shaper)."""
     scaler_clip: float = within(0, low_open=True, default=5.0)
     """Clip of the running standard scalers (observations and values)."""
+    state_scaler: bool = True
+    """Scale observations with a running standard scaler (skrl). False: the
+    network sees the raw observation (PopSAN's PPO, whose normaliser is never
+    updated from its identity start)."""
+    value_scaler: bool = True
+    """The critic predicts values in a running standard scale (skrl). False: it
+    regresses the raw returns (PopSAN's PPO)."""
     value_scaler_update: str = "values_and_returns"
     """What the value scaler's running statistics absorb at each update.
     values_and_returns (skrl 1.4): the rollout's predicted values, then the
@@ -181,7 +197,11 @@ class PopSANConfig:
     surrogate_width: float = 1.0
     """Rectangular pseudo-gradient window |v - v_thr| < width/2, height 1/width (SPEC §5: 1)."""
     critic: list[int] = field(default_factory=lambda: [256, 256])
-    """Hidden widths of the ANN (ReLU) critic."""
+    """Hidden widths of the ANN (ReLU) critic; [] = the actor's topology (PopSAN's
+    PPO code builds both from one ``hidden_size``)."""
+    log_std_init: float = 0.0
+    """Initial log-std of the Gaussian policy: 0 like our other nets (skrl);
+    PopSAN's own code starts at -0.5."""
 
 
 @dataclass

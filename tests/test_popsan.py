@@ -242,3 +242,19 @@ def test_tiny_antv4_popsan_sweep_end_to_end(tmp_path):
     report = (tmp_path / "s" / "report.md").read_text()
     assert "median ratio of our SNN to PopSAN" in report
     assert (tmp_path / "s" / "figures" / "ant_v4_popsan_boxplots.png").exists()
+
+
+def test_authors_init_options_log_std_and_critic_like_the_actor():
+    """popsan.log_std_init=-0.5 and popsan.critic=[] (the authors' PPO code): the critic takes the
+    actor's hidden sizes, and only its parameters get ppo.critic_learning_rate."""
+    from runners.ppo import PPO
+    from runners.spec import PPOConfig
+    m = _model([0, 1], obs_dim=5, act_dim=2, topology=(12, 7), cfg=PopSANConfig(critic=[], log_std_init=-0.5))
+    assert torch.equal(m.log_std.detach(), torch.full((2, 2), -0.5))
+    assert [tuple(layer.weight.shape[1:]) for layer in m.critic] == [(5, 12), (12, 7), (7, 1)]
+    agent = PPO(m, PPOConfig(learning_rate=1e-5, critic_learning_rate=1e-4), 5, "cpu",
+                member_generators([0, 1], "cpu", salt=3))
+    critic = {id(p) for p in m.critic.parameters()}
+    scales = dict(zip(map(id, m.parameters()), agent.opt.lr_scale))
+    assert all(scales[c] == pytest.approx(10.0) for c in critic)
+    assert all(s == 1.0 for pid, s in scales.items() if pid not in critic)

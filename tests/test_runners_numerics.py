@@ -226,3 +226,32 @@ def test_gaussian_log_prob_matches_torch_distributions():
     a = torch.randn(2, 5, 3)
     ref = torch.distributions.Normal(mean, ls.exp().unsqueeze(1)).log_prob(a).sum(-1)
     torch.testing.assert_close(gaussian_log_prob(a, mean, ls), ref)
+
+
+def test_member_adam_lr_scale_matches_torch_adam_param_groups():
+    """A second learning rate for some parameters (a critic's) is torch Adam with two param groups."""
+    torch.manual_seed(1)
+    actor0, critic0 = torch.randn(1, 3, 2), torch.randn(1, 4)
+    ours = [actor0.clone().requires_grad_(True), critic0.clone().requires_grad_(True)]
+    ref = [actor0[0].clone().requires_grad_(True), critic0[0].clone().requires_grad_(True)]
+    opt = MemberAdam(ours, torch.tensor([1e-5]), lr_scale=[1.0, 10.0])
+    ref_opt = torch.optim.Adam([{"params": [ref[0]], "lr": 1e-5}, {"params": [ref[1]], "lr": 1e-4}])
+    for _ in range(4):
+        ga, gc = torch.randn(1, 3, 2), torch.randn(1, 4)
+        ours[0].grad, ours[1].grad = ga.clone(), gc.clone()
+        ref[0].grad, ref[1].grad = ga[0].clone(), gc[0].clone()
+        opt.step()
+        ref_opt.step()
+    for mine, theirs in zip(ours, ref):
+        torch.testing.assert_close(mine[0].detach(), theirs.detach(), rtol=1e-6, atol=1e-9)
+    with pytest.raises(ValueError, match="lr_scale"):
+        MemberAdam(ours, torch.tensor([1e-5]), lr_scale=[1.0])
+
+
+def test_disabled_scaler_is_the_identity_without_clip():
+    """ppo.state_scaler / value_scaler = false: raw values in and out, statistics never absorbed."""
+    s = RunningScaler(2, 3, "cpu", clip=5.0, enabled=False)
+    x = torch.tensor([[[100.0, -7.0, 0.5]], [[1e4, 2.0, -3.0]]])
+    s.update(x)
+    assert torch.equal(s.normalize(x), x) and torch.equal(s.denormalize(x), x)
+    assert torch.equal(s.mean, torch.zeros(2, 3, dtype=torch.float64)) and torch.equal(s.count, torch.ones(2, 1, dtype=torch.float64))

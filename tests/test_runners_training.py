@@ -203,3 +203,36 @@ def test_runners_command_line_errors_are_one_line(args, says):
     out = subprocess.run([sys.executable, "-m", "runners", *args], cwd=root, capture_output=True, text=True)
     lines = out.stderr.strip().splitlines()
     assert out.returncode == 2 and len(lines) == 1 and says in lines[0], out.stderr
+
+
+def test_shuffled_minibatches_cover_each_sequence_once_per_epoch_and_stack():
+    """ppo.shuffle: member k's minibatches are a permutation of its sequences drawn from its own
+    stream, so a stacked member still trains exactly like its 1-member run."""
+    ppo = PPOConfig(**{**TINY, "shuffle": True, "mini_batches": 4})
+    model = build_model("ann", 2, 4, 1, [8], member_generators([0, 1], "cpu", salt=2))
+    agent = PPO(model, ppo, 4, "cpu", member_generators([0, 1], "cpu", salt=3),
+                shuffle_gens=member_generators([0, 1], "cpu", salt=7))
+    n = TINY["envs"] * TINY["rollouts"]
+    ids = torch.arange(n, dtype=torch.float32).expand(2, -1).reshape(1, 2, n, 1)
+    fake = Batch(ids, torch.zeros(2, n, 0), *(ids[..., 0] for _ in range(6)))
+    mbs = agent._minibatches(fake, n // 4)
+    for k in range(2):
+        seen = torch.cat([mb.obs[0, k, :, 0] for mb in mbs])
+        assert sorted(seen.tolist()) == list(range(n))       # each sequence exactly once
+        assert all(torch.equal(mb.advantages[0, k], mb.obs[0, k, :, 0]) for mb in mbs)  # fields stay aligned
+    assert not torch.equal(mbs[0].obs[0, 0], mbs[0].obs[0, 1])  # members draw their own order
+    assert not torch.equal(mbs[0].obs[0, 0, :, 0], torch.arange(n // 4, dtype=torch.float32))
+    group = run_group(RunSpec(task="cartpole", net="ann", topology=[8], seeds=[3, 4], ppo=ppo))
+    single = run_group(RunSpec(task="cartpole", net="ann", topology=[8], seeds=[4], ppo=ppo))[0]
+    for key in ("policy_loss", "value_loss", "kl"):
+        assert group[1]["curve"][key] == pytest.approx(single["curve"][key], rel=1e-4, abs=1e-5), key
+    contiguous = run_group(RunSpec(task="cartpole", net="ann", topology=[8], seeds=[4],
+                                   ppo=PPOConfig(**{**TINY, "mini_batches": 4})))[0]
+    assert contiguous["curve"]["policy_loss"] != single["curve"]["policy_loss"]
+
+
+def test_critic_learning_rate_needs_a_critic_of_its_own():
+    """ann and snn share their trunk between actor and critic: a critic rate would be ambiguous."""
+    model = build_model("ann", 1, 4, 1, [8], member_generators([0], "cpu", salt=2))
+    with pytest.raises(ValueError, match="critic of its own"):
+        PPO(model, PPOConfig(critic_learning_rate=1e-4), 4, "cpu", member_generators([0], "cpu", salt=3))
