@@ -19,7 +19,8 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator, NullFormatter
 
 from analysis.load import arch_order, higher_is_better, nets_in, scored
-from analysis.stats import best_topology, quartiles
+from analysis.stats import quartiles
+from analysis.tables import popsan_comparison
 
 LAYER_COLOURS = {1: "tab:green", 2: "tab:blue", 4: "tab:purple"}
 """Colour per number of hidden layers, as the paper's Figs. 5-7."""
@@ -31,6 +32,9 @@ TASK_TITLES = {"cartpole": "Cartpole", "ant": "Ant", "ant_v4": "Ant-v4",
 
 
 def net_title(net: str) -> str:
+    """``"snn"`` -> ``"SNN"``; a further PopSAN arm ``"popsan_own_ppo"`` -> ``"PopSAN (own ppo)"``."""
+    if net not in NET_TITLES and net.startswith("popsan_"):
+        return f"PopSAN ({net[len('popsan_'):].replace('_', ' ')})"
     return NET_TITLES.get(net, net)
 
 
@@ -139,65 +143,63 @@ def tracking_loss_vs_params(runs: pd.DataFrame, task: str = "tracking",
     return fig
 
 
-def best_arch(runs: pd.DataFrame, task: str, net: str, layers: int | None = None) -> str | None:
-    """The arch of ``net`` on ``task`` (optionally of ``layers`` layers) with the
-    best median score, or None when it has no scored run; ties as
-    :func:`analysis.stats.best_topology`."""
-    return best_topology(runs, task, net, layers)
+BASELINE_COLOURS = ("tab:red", "tab:orange", "tab:pink", "tab:brown")
+"""Box colour of each PopSAN arm in Fig. 8, in arm order (ours is green, as the paper)."""
 
 
-def popsan_comparison(runs: pd.DataFrame, task: str = "ant_v4",
-                      nets: tuple[str, str] = ("snn", "popsan"),
-                      layers: Sequence[int] = (1, 2)) -> pd.DataFrame:
-    """Paper Fig. 8's numbers: per number of layers, the best-median topology
-    of each of the two nets, their medians and the ratio ours / PopSAN's.
-    Columns: ``layers, ours_arch, ours_median, popsan_arch, popsan_median, ratio``
-    (rows only where both nets have a scored run)."""
-    rows = []
-    ok = scored(runs[runs["task"] == task])
-    for n_layers in layers:
-        archs = [best_arch(ok, task, net, n_layers) for net in nets]
-        if None in archs:
-            continue
-        meds = [float(ok[(ok["net"] == net) & (ok["arch"] == a)]["score"].median())
-                for net, a in zip(nets, archs)]
-        ratio = meds[0] / meds[1] if meds[1] != 0 else np.nan
-        rows.append(dict(layers=n_layers, ours_arch=archs[0], ours_median=meds[0],
-                         popsan_arch=archs[1], popsan_median=meds[1], ratio=ratio))
-    return pd.DataFrame(rows, columns=["layers", "ours_arch", "ours_median", "popsan_arch",
-                                       "popsan_median", "ratio"])
+def _gap_label(row) -> str:
+    """Ratio and difference of one Fig. 8 comparison, with their intervals."""
+    fmt = lambda v: "inf" if np.isinf(v) else f"{v:.2f}"  # noqa: E731
+    ratio = (f"ratio {row.ratio:.2f}x [{fmt(row.ratio_low)}, {fmt(row.ratio_high)}]"
+             if np.isfinite(row.ratio) else "ratio: - (a median <= 0)")
+    return f"{ratio}\ndiff {row.difference:+.0f} [{row.diff_low:+.0f}, {row.diff_high:+.0f}]"
 
 
 def popsan_boxplots(runs: pd.DataFrame, task: str = "ant_v4",
-                    nets: tuple[str, str] = ("snn", "popsan"),
-                    layers: Sequence[int] = (1, 2)) -> Figure:
-    """Paper Fig. 8: boxplots of the seeds' returns, our SNN (green) vs PopSAN
-    (red), one panel per number of layers, the best-median topology of each net
-    at that depth, with the median ratio printed in the panel title.
+                    comparison: pd.DataFrame | None = None, ours: str = "snn") -> Figure:
+    """Paper Fig. 8: boxplots of the seeds' returns, our SNN (green) against
+    each PopSAN arm (red, then orange...), one panel per comparison of
+    ``comparison`` (:func:`analysis.tables.popsan_comparison`, computed here
+    when not given) in its order: 2 layers, 1 layer (the paper's left and
+    right), then the cross-depth panel (our best 1-layer SNN against PopSAN at
+    2 layers). Each box is the best-median topology of its net at the panel's
+    depth; under each PopSAN box its ratio of medians (where both are
+    positive) and difference, with 95% bootstrap intervals.
     Boxes: median line, Q1-Q3 box, whiskers at 1.5 IQR (matplotlib's default)."""
-    comp = popsan_comparison(runs, task, nets, layers)
+    comp = popsan_comparison(runs, task, ours) if comparison is None else comparison
     if comp.empty:
         return _empty(Figure(figsize=(6, 3)),
-                      f"{task_title(task)}: no layer count with both {' and '.join(nets)}")
+                      f"{task_title(task)}: no depth with both {net_title(ours)} and PopSAN")
     ok = scored(runs[runs["task"] == task])
-    fig = Figure(figsize=(4.0 * len(comp), 4.2), layout="constrained")
-    axes = fig.subplots(1, len(comp), sharey=True, squeeze=False)[0]
-    for ax, row in zip(axes, comp.itertuples(index=False)):
-        data = [ok[(ok["net"] == net) & (ok["arch"] == arch)]["score"].to_numpy(float)
-                for net, arch in zip(nets, (row.ours_arch, row.popsan_arch))]
-        box = ax.boxplot(data, patch_artist=True, widths=0.6,
-                         tick_labels=[f"{net_title(nets[0])}\n{row.ours_arch}",
-                                      f"{net_title(nets[1])}\n{row.popsan_arch}"])
-        for patch, colour in zip(box["boxes"], ("tab:green", "tab:red")):
+    panels = list(dict.fromkeys(comp["comparison"]))
+    arms = list(dict.fromkeys(comp["baseline"]))
+    fig = Figure(figsize=(max(6.0, len(panels) * (1.2 + 1.9 * len(arms))), 4.8), layout="constrained")
+    axes = fig.subplots(1, len(panels), sharey=True, squeeze=False)[0]
+
+    def scores(net, arch):
+        return ok[(ok["net"] == net) & (ok["arch"] == arch)]["score"].to_numpy(float)
+
+    for ax, panel in zip(axes, panels):
+        rows = comp[comp["comparison"] == panel]
+        first = rows.iloc[0]
+        data = [scores(ours, first["ours_arch"])] + [scores(r.baseline, r.baseline_arch)
+                                                      for r in rows.itertuples(index=False)]
+        labels = [f"{net_title(ours)}\n{first['ours_arch']}"] + [
+            f"{net_title(r.baseline)}\n{r.baseline_arch}\n{_gap_label(r)}" for r in rows.itertuples(index=False)]
+        box = ax.boxplot(data, patch_artist=True, widths=0.6, tick_labels=labels)
+        colours = ["tab:green"] + [BASELINE_COLOURS[arms.index(a) % len(BASELINE_COLOURS)]
+                                   for a in rows["baseline"]]
+        for patch, colour in zip(box["boxes"], colours):
             patch.set_facecolor(colour)
             patch.set_alpha(0.6)
         for line in box["medians"]:
             line.set_gid("median")
             line.set_color("black")
-        ax.set_title(f"{_layer_label(row.layers)}: median ratio {row.ratio:.2f}x")
+        ax.tick_params(axis="x", labelsize=7)
+        ax.set_title(panel)
         ax.grid(alpha=0.3, axis="y")
     axes[0].set_ylabel(score_label(task))
-    fig.suptitle(f"{task_title(task)}: {net_title(nets[0])} vs {net_title(nets[1])}")
+    fig.suptitle(f"{task_title(task)}: {net_title(ours)} vs PopSAN, best topology at each depth")
     return fig
 
 

@@ -92,8 +92,13 @@ best:
     snn: {layers: 1, score: 5405.94}  # Table 4
 
 # Fig. 8 and its text ("Comparison against state-of-art SNN-PPO"): on Ant-v4
-# the median return of our SNN over PopSAN's, at the same number of layers.
+# the median return of our SNN over PopSAN's, keyed by the comparisons of
+# analysis/tables.py FIG8_PANELS. The text gives 1.8x for 2 layers against 2
+# layers (Fig. 8 left), and 4.4x for "the best SpikeGym network which has 1
+# layer" (Fig. 8 right, and the abstract) without naming PopSAN's depth; it
+# says that network beats PopSAN at 1 and at 2 layers, so 4.4x is read here
+# as 1-layer SNN against 2-layer PopSAN. No 1-layer-against-1-layer number.
 popsan_ratio:
   ant_v4:
-    1: 4.4   # Fig. 8 right, and the abstract
-    2: 1.8   # Fig. 8 left
+    "2 layers": 1.8                  # Fig. 8 left
+    "cross-depth: 1 vs 2 layers": 4.4   # Fig. 8 right, and the abstract

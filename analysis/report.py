@@ -241,6 +241,21 @@ def has_best_evaluation(sweep: Sweep, task: str) -> bool:
     return task != "tracking" and bool(runs["eval_return_best"].notna().any())
 
 
+@dataclass
+class _Section:
+    """What the parts of one task section share: its runs (scored by the
+    section's evaluation), their scored subset and nets, the caption title
+    and the file-name key."""
+
+    task: str
+    evaluation: str
+    runs: pd.DataFrame
+    ok: pd.DataFrame
+    nets: list[str]
+    title: str
+    key: str
+
+
 def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final", series: str | None = None):
     """The figures, tables and statistics of one task, judging each run by the
     ``evaluation`` of its final policy or of its best checkpoint."""
@@ -258,29 +273,41 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
     if ok.empty:
         b.para(f"No scored run of {title} yet.")
         return
-    nets = nets_in(ok)
-    if task == "tracking":
-        score = "validation loss (eval_loss, lower is better)"
-    elif evaluation == "final":
-        score = ("evaluation return of the final policy (eval_return, higher is better); the section "
-                 "after this one judges each run by its best checkpoint instead")
-    else:
-        score = ("evaluation return of each run's best checkpoint (eval_return_best): the policy "
-                 "skrl keeps as best_agent.pt, scored every ppo.checkpoint_interval steps by the "
-                 "mean training return (runners.ppo.BestCheckpoint), evaluated on the same "
-                 "environments as the final policy")
-    b.para(f"Score: {score}. Networks: {', '.join(figures.net_title(n) for n in nets)}. "
-           f"{len(ok)} scored runs.")
+    sec = _Section(task, evaluation, runs, ok, nets_in(ok), title, key)
+    b.para(f"Score: {_score_description(task, evaluation)}. Networks: "
+           f"{', '.join(figures.net_title(n) for n in sec.nets)}. {len(ok)} scored runs.")
+    _figures(b, sec, sweep.curves)
+    _tables(b, sec)
+    _statistics(b, sec)
 
+
+def _score_description(task: str, evaluation: str) -> str:
+    if task == "tracking":
+        return "validation loss (eval_loss, lower is better)"
+    if evaluation == "final":
+        return ("evaluation return of the final policy (eval_return, higher is better); the section "
+                "after this one judges each run by its best checkpoint instead")
+    return ("evaluation return of each run's best checkpoint (eval_return_best): the policy "
+            "skrl keeps as best_agent.pt, scored every ppo.checkpoint_interval steps by the "
+            "mean training return (runners.ppo.BestCheckpoint), evaluated on the same "
+            "environments as the final policy")
+
+
+def _has_popsan(sec: _Section) -> bool:
+    return "snn" in sec.nets and bool(tables.baseline_arms(sec.nets))
+
+
+def _figures(b: _Builder, sec: _Section, curves: pd.DataFrame):
+    task, runs, key, title = sec.task, sec.runs, sec.key, sec.title
     b.heading("Figures", 3)
     b.figure(figures.score_vs_architecture(runs, task), f"{key}_score_vs_architecture",
              f"{title}: median (dot) and Q1-Q3 (bar) over seeds per architecture"
              f"{_ref(task, 'arch')}.")
-    if task == "tracking" and {"sg", "lsg"} & set(nets):
-        zero = [m.get("zero_prediction_loss") for m in ok["metrics"] if isinstance(m, dict)]
+    if task == "tracking" and {"sg", "lsg"} & set(sec.nets):
+        zero = [m.get("zero_prediction_loss") for m in sec.ok["metrics"] if isinstance(m, dict)]
         zero = next((float(z) for z in zero if isinstance(z, (int, float))), None)
         b.figure(figures.tracking_loss_vs_params(runs, task,
-                                                 [n for n in ("sg", "lsg") if n in nets], zero),
+                                                 [n for n in ("sg", "lsg") if n in sec.nets], zero),
                  f"{key}_loss_vs_params",
                  f"{title}: validation loss against parameters, SG vs LSG"
                  f"{_ref(task, 'params')}.")
@@ -288,24 +315,55 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
         b.figure(figures.score_vs_params(runs, task), f"{key}_score_vs_params",
                  f"{title}: score against parameters, colour = layers "
                  f"(1 green, 2 blue, 4 purple){_ref(task, 'params')}.")
-    if {"snn", "popsan"} <= set(nets):
-        b.figure(figures.popsan_boxplots(runs, task), f"{key}_popsan_boxplots",
-                 f"{title}: our SNN vs PopSAN, best topology at each depth"
-                 f"{_ref(task, 'popsan')}.")
-    if evaluation == "final":
-        b.figure(figures.learning_curves(sweep.curves, runs, task), f"{key}_learning_curves",
+    if _has_popsan(sec):
+        _popsan_figure(b, sec)
+    if sec.evaluation == "final":
+        b.figure(figures.learning_curves(curves, runs, task), f"{key}_learning_curves",
                  f"{title}: learning curves of the best 3 topologies per net, "
                  "median and Q1-Q3 over seeds.")
 
-    b.heading("Tables", 3)
-    best = tables.best_table(runs)
-    b.table(best.drop(columns=["task"]), f"{key}_best", f"{title}: best topology per net by "
-            f"median{_ref(task, 'best')}", digits={"n": 0, "layers": 0})
-    if {"snn", "popsan"} <= set(nets):
-        b.table(tables.popsan_table(runs, task), f"{key}_popsan_ratio",
-                f"{title}: median ratio of our SNN to PopSAN{_ref(task, 'popsan')}",
-                digits={"layers": 0})
 
+SURVIVAL_NOTE = (
+    "Returns include a survival bonus: Ant-v4 pays +1 for every step the ant stays healthy "
+    "(Gymnasium's healthy_reward, up to 1000 per episode) on top of forward velocity minus "
+    "control cost, so a policy that only stands still scores up to about 1000. A ratio of "
+    "returns therefore shifts with the bonus (adding the same constant to both medians pulls "
+    "it toward 1), and is shown only where both medians are positive; the difference of "
+    "medians, in return units, does not change when both policies survive equally long, and "
+    "is shown beside it.")
+
+
+def _popsan_figure(b: _Builder, sec: _Section):
+    """Paper Fig. 8 and what it shows: the boxplots and the note on the survival bonus."""
+    comp = tables.popsan_comparison(sec.runs, sec.task, reps=BOOTSTRAP_REPS, seed=SEED)
+    arms = ", ".join(figures.net_title(a) for a in dict.fromkeys(comp["baseline"])) or "PopSAN"
+    b.figure(figures.popsan_boxplots(sec.runs, sec.task, comp), f"{sec.key}_popsan_boxplots",
+             f"{sec.title}: our SNN vs {arms}, best topology at each depth; panels in the paper's "
+             "order (2 layers left, 1 layer right), then our best 1-layer SNN against PopSAN at 2 "
+             "layers, the comparison the paper's 4.4x reads as. Under each PopSAN box: the ratio of "
+             "medians and their difference, 95% bootstrap intervals "
+             f"({BOOTSTRAP_REPS} resamples){_ref(sec.task, 'popsan')}.")
+    if sec.task.startswith("ant"):
+        b.para(SURVIVAL_NOTE)
+
+
+def _tables(b: _Builder, sec: _Section):
+    b.heading("Tables", 3)
+    best = tables.best_table(sec.runs)
+    b.table(best.drop(columns=["task"]), f"{sec.key}_best", f"{sec.title}: best topology per net by "
+            f"median{_ref(sec.task, 'best')}", digits={"n": 0, "layers": 0})
+    if _has_popsan(sec):
+        b.table(tables.popsan_table(sec.runs, sec.task, reps=BOOTSTRAP_REPS, seed=SEED),
+                f"{sec.key}_popsan_ratio",
+                f"{sec.title}: our SNN against each PopSAN arm, difference and ratio of medians "
+                "(the ratio only where both are positive) with 95% bootstrap intervals "
+                f"({BOOTSTRAP_REPS} resamples), beside the paper's ratio{_ref(sec.task, 'popsan')}",
+                digits={"layers": 0, "ours_layers": 0, "baseline_layers": 0, "ours_n": 0,
+                        "baseline_n": 0, "diff": 0, "difference": 0})
+
+
+def _statistics(b: _Builder, sec: _Section):
+    task, runs, key, title, nets = sec.task, sec.runs, sec.key, sec.title, sec.nets
     b.heading("Statistics", 3)
     summ = stats.summary(runs, reps=BOOTSTRAP_REPS, seed=SEED)
     b.table(summ.drop(columns=["task"]), f"{key}_summary",
@@ -313,46 +371,58 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
             f"({BOOTSTRAP_REPS} resamples, seed {SEED})",
             digits={"layers": 0, "width": 0, "n_params": 0, "n": 0, "diverged": 0})
     for x, y in COMPARISONS:
-        if not {x, y} <= set(nets):
-            continue
-        xt, yt = figures.net_title(x), figures.net_title(y)
-        same = stats.improvement_same_topology(runs, task, x, y, BOOTSTRAP_REPS, SEED)
-        if not same.empty:
-            b.table(same.drop(columns=["task"]), f"{key}_poi_{x}_{y}_topology",
-                    f"{title}: P({xt} beats {yt}) at the same topology, 95% bootstrap CI",
-                    digits={"n_": 0})
-        matched = stats.improvement_matched_params(runs, task, x, y, reps=BOOTSTRAP_REPS,
-                                                   seed=SEED)
-        if not matched.empty:
-            b.table(matched.drop(columns=["task"]), f"{key}_poi_{x}_{y}_params",
-                    f"{title}: P({xt} beats {yt}) at matched parameter count "
-                    "(half-decade bins, all runs of a bin pooled), 95% bootstrap CI",
-                    digits={"n_": 0, "bin_": 0})
+        if {x, y} <= set(nets):
+            _improvement_tables(b, sec, x, y)
     if task == "cartpole":
         table = claims.claims_table(runs, reps=BOOTSTRAP_REPS)
         if not table.empty:
             b.table(table, f"{key}_claims", f"{title}: the paper's claims, each as a statistic with its "
                     f"95% stratified-bootstrap interval ({BOOTSTRAP_REPS} resamples) or test, and a "
                     "verdict (analysis/claims.py)")
-    depth = stats.depth_claim_test(runs, permutations=PERMUTATIONS, seed=SEED)
-    if not depth.empty:
-        claim = "'SNNs do best with 1 layer, ANNs with more'" if "ann" in nets \
-            else "'spiking networks do best with 1 layer'"
-        b.table(depth.drop(columns=["task"]), f"{key}_depth_test",
-                f"{title}: test of {claim}",
-                digits={"strata": 0, "p": 4})
-        b.para("Depth test: per net, effect = mean over strata of median(2 and 4 layers) - "
-               "median(1 layer), in better-is-positive units, with strata of equal width "
-               "(`width`: deeper nets also have more parameters) or of matched parameter count "
-               "(`params`, half-decade bins: the 1-layer nets are wider; the paper's Fig. 5 "
-               "reading). p: one-sided permutation test "
-               f"({PERMUTATIONS} permutations, seed {SEED}) that shuffles the 1-layer / "
-               "deeper labels within each stratum, against the direction the paper claims for "
-               f"that net; its floor is 1/{PERMUTATIONS + 1}. The `claim` row is the "
-               "intersection-union test of both directions (p = the larger p). Shuffling labels "
-               "assumes that 1-layer and deeper runs are exchangeable, not only equally good: where "
-               "one side spreads more (ANNs vs SNNs here) it rejects too often, so the claim table "
-               "above, whose verdicts rest on a bootstrap of medians within each cell, is the one to read.")
+    _depth_test(b, sec)
+
+
+def _improvement_tables(b: _Builder, sec: _Section, x: str, y: str):
+    task, key, title = sec.task, sec.key, sec.title
+    xt, yt = figures.net_title(x), figures.net_title(y)
+    same = stats.improvement_same_topology(sec.runs, task, x, y, BOOTSTRAP_REPS, SEED)
+    if not same.empty:
+        b.table(same.drop(columns=["task"]), f"{key}_poi_{x}_{y}_topology",
+                f"{title}: P({xt} beats {yt}) at the same topology, 95% bootstrap CI",
+                digits={"n_": 0})
+    matched = stats.improvement_matched_params(sec.runs, task, x, y, reps=BOOTSTRAP_REPS, seed=SEED)
+    if not matched.empty:
+        b.table(matched.drop(columns=["task"]), f"{key}_poi_{x}_{y}_params",
+                f"{title}: P({xt} beats {yt}) at matched parameter count "
+                "(half-decade bins, all runs of a bin pooled), 95% bootstrap CI",
+                digits={"n_": 0, "bin_": 0})
+
+
+DEPTH_TEST_NOTE = (
+    "Depth test: per net, effect = mean over strata of median(2 and 4 layers) - "
+    "median(1 layer), in better-is-positive units, with strata of equal width "
+    "(`width`: deeper nets also have more parameters) or of matched parameter count "
+    "(`params`, half-decade bins: the 1-layer nets are wider; the paper's Fig. 5 "
+    "reading). p: one-sided permutation test "
+    "({permutations} permutations, seed {seed}) that shuffles the 1-layer / "
+    "deeper labels within each stratum, against the direction the paper claims for "
+    "that net; its floor is 1/{floor}. The `claim` row is the "
+    "intersection-union test of both directions (p = the larger p). Shuffling labels "
+    "assumes that 1-layer and deeper runs are exchangeable, not only equally good: where "
+    "one side spreads more (ANNs vs SNNs here) it rejects too often, so the claim table "
+    "above, whose verdicts rest on a bootstrap of medians within each cell, is the one to read.")
+
+
+def _depth_test(b: _Builder, sec: _Section):
+    depth = stats.depth_claim_test(sec.runs, permutations=PERMUTATIONS, seed=SEED)
+    if depth.empty:
+        return
+    claim = "'SNNs do best with 1 layer, ANNs with more'" if "ann" in sec.nets \
+        else "'spiking networks do best with 1 layer'"
+    b.table(depth.drop(columns=["task"]), f"{sec.key}_depth_test",
+            f"{sec.title}: test of {claim}",
+            digits={"strata": 0, "p": 4})
+    b.para(DEPTH_TEST_NOTE.format(permutations=PERMUTATIONS, seed=SEED, floor=PERMUTATIONS + 1))
 
 
 def _runtime(b: _Builder, sweep: Sweep):

@@ -152,6 +152,52 @@ def bootstrap_ci(
     return estimate, float(low), float(high)
 
 
+def median_gap(
+    x: np.ndarray, y: np.ndarray, reps: int = 2000, alpha: float = 0.05, seed: int = 0,
+) -> dict[str, float]:
+    """How far the median of ``x: [n]`` is above that of ``y: [m]``, as a
+    difference and as a ratio, each with its percentile (1 - alpha) interval
+    from one stratified bootstrap (x and y resampled independently, the same
+    replicates for both statistics).
+
+    Keys: ``difference, diff_low, diff_high`` (median(x) - median(y)) and
+    ``ratio, ratio_low, ratio_high`` (median(x) / median(y)). The ratio is
+    shown only where both medians are positive (a ratio of returns that can
+    be negative reads nothing): else all three are NaN. A replicate whose
+    median of y is not positive has no ratio: it counts as +inf, so where
+    that happens often enough ``ratio_high`` is ``inf`` (the ratio is not
+    bounded above). The ratio's bounds are order statistics of the
+    replicates (numpy's ``inverted_cdf``), which an infinite replicate cannot
+    turn into NaN; the difference's are linearly interpolated, as
+    :func:`bootstrap_ci`. NaN bounds if ``reps <= 0``, NaN everything if x or
+    y is empty.
+
+    ``median_gap([3, 4, 5], [1, 2, 3], reps=0)``: difference 2.0, ratio 2.0.
+    """
+    x = np.asarray(x, dtype=float).ravel()
+    y = np.asarray(y, dtype=float).ravel()
+    nan = dict(difference=np.nan, diff_low=np.nan, diff_high=np.nan,
+               ratio=np.nan, ratio_low=np.nan, ratio_high=np.nan)
+    if x.size == 0 or y.size == 0:
+        return nan
+    mx, my = float(np.median(x)), float(np.median(y))
+    out = dict(nan, difference=mx - my)
+    positive = mx > 0 and my > 0
+    if positive:
+        out["ratio"] = mx / my
+    if reps <= 0:
+        return out
+    med = stratified_bootstrap([x, y], lambda a, b: np.stack([np.median(a, -1), np.median(b, -1)]),
+                               reps=reps, seed=seed)  # [2, reps]
+    q = [100 * alpha / 2, 100 * (1 - alpha / 2)]
+    out["diff_low"], out["diff_high"] = map(float, np.percentile(med[0] - med[1], q))
+    if positive:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratios = np.where(med[1] > 0, med[0] / med[1], np.inf)
+        out["ratio_low"], out["ratio_high"] = map(float, np.percentile(ratios, q, method="inverted_cdf"))
+    return out
+
+
 # ---------------------------------------------------------------------------
 # Permutation test of a depth effect
 

@@ -11,15 +11,15 @@ from __future__ import annotations
 import functools
 import html
 import math
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import yaml
 
-from analysis.figures import popsan_comparison
 from analysis.load import arch_order, nets_in, scored, tasks_in
-from analysis.stats import best_topology, summary
+from analysis.stats import best_topology, group_seed, median_gap, summary
 
 PAPER_VALUES = Path(__file__).with_name("paper_values.yaml")
 
@@ -98,30 +98,89 @@ def best_table(runs: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=cols)
 
 
-def popsan_table(runs: pd.DataFrame, task: str = "ant_v4") -> pd.DataFrame:
-    """Paper Fig. 8's ratios: per number of layers (1, 2), the median return of
-    our best SNN over PopSAN's best at that depth (``comparison = "best at
-    depth"``, what the figure shows), beside the paper's ratio (4.4x at 1
-    layer, 1.8x at 2); then the same ratio for every topology both nets ran
-    (``"same topology"``), since the paper does not say which widths it paired.
-    Columns: ``layers, comparison, ours_arch, ours_median, popsan_arch,
-    popsan_median, ratio, paper ratio``."""
-    best = popsan_comparison(runs, task).assign(comparison="best at depth")
-    paper = paper_values()["popsan_ratio"].get(task, {})
-    best["paper ratio"] = best["layers"].map(lambda n: paper.get(int(n), np.nan))
+FIG8_PANELS = (("2 layers", 2, 2), ("1 layer", 1, 1), ("cross-depth: 1 vs 2 layers", 1, 2))
+"""Paper Fig. 8's comparisons, in the paper's order (2 layers left, 1 layer
+right), then the cross-depth one that its 4.4x reads as ("the best SpikeGym
+network, which has 1 layer", against PopSAN at 2 layers): ``(label, our
+layers, the baseline's layers)``."""
+
+BASELINE_PREFIX = "popsan"
+
+
+def baseline_arms(nets) -> list[str]:
+    """The PopSAN arms among ``nets`` (in the order given): ``popsan`` and any
+    net named ``popsan_*`` (e.g. a second PPO recipe), each its own series of
+    Fig. 8 with its own ratios."""
+    return [n for n in nets if n == BASELINE_PREFIX or str(n).startswith(BASELINE_PREFIX + "_")]
+
+
+GAP_COLUMNS = ["difference", "diff_low", "diff_high", "ratio", "ratio_low", "ratio_high"]
+
+
+def popsan_comparison(runs: pd.DataFrame, task: str = "ant_v4", ours: str = "snn",
+                      arms: Sequence[str] | None = None, reps: int = 2000,
+                      seed: int = 0) -> pd.DataFrame:
+    """Paper Fig. 8's numbers: per comparison of :data:`FIG8_PANELS` and per
+    PopSAN arm (``arms``, default :func:`baseline_arms` of the task's nets),
+    the best-median topology of ``ours`` and of the arm at the panel's depths
+    (:func:`analysis.stats.best_topology`), their medians and seed counts, and
+    :func:`analysis.stats.median_gap` of ours over the arm: the difference of
+    medians and the ratio (only where both medians are positive), each with
+    its 95% bootstrap interval (``reps`` resamples, a stream derived from the
+    row's key, :func:`analysis.stats.group_seed`).
+
+    Columns: ``comparison, ours_layers, baseline, baseline_layers, ours_arch,
+    ours_n, ours_median, baseline_arch, baseline_n, baseline_median`` and
+    :data:`GAP_COLUMNS`; rows only where both sides have a scored run.
+    """
     ok = scored(runs[runs["task"] == task])
-    med = ok.groupby(["net", "arch"])["score"].median()
+    arms = baseline_arms(nets_in(ok)) if arms is None else list(arms)
     rows = []
-    for arch in arch_order(ok):
-        if ("snn", arch) in med and ("popsan", arch) in med:
-            ours, theirs = med[("snn", arch)], med[("popsan", arch)]
-            rows.append(dict(layers=int(ok.loc[ok["arch"] == arch, "layers"].iloc[0]),
-                             comparison="same topology", ours_arch=arch, ours_median=ours,
-                             popsan_arch=arch, popsan_median=theirs,
-                             ratio=ours / theirs if theirs != 0 else np.nan))
-    cols = ["layers", "comparison", "ours_arch", "ours_median", "popsan_arch", "popsan_median",
-            "ratio", "paper ratio"]
-    return pd.concat([best, pd.DataFrame(rows)], ignore_index=True).reindex(columns=cols)
+    for arm in arms:
+        for label, our_layers, their_layers in FIG8_PANELS:
+            mine = best_topology(ok, task, ours, our_layers)
+            theirs = best_topology(ok, task, arm, their_layers)
+            if mine is None or theirs is None:
+                continue
+            x = ok[(ok["net"] == ours) & (ok["arch"] == mine)]["score"].to_numpy(float)
+            y = ok[(ok["net"] == arm) & (ok["arch"] == theirs)]["score"].to_numpy(float)
+            gap = median_gap(x, y, reps=reps, seed=group_seed(seed, task, ours, mine, arm, theirs))
+            rows.append(dict(comparison=label, ours_layers=our_layers, baseline=arm,
+                             baseline_layers=their_layers, ours_arch=mine, ours_n=len(x),
+                             ours_median=float(np.median(x)), baseline_arch=theirs, baseline_n=len(y),
+                             baseline_median=float(np.median(y)), **gap))
+    return pd.DataFrame(rows, columns=["comparison", "ours_layers", "baseline", "baseline_layers",
+                                       "ours_arch", "ours_n", "ours_median", "baseline_arch",
+                                       "baseline_n", "baseline_median", *GAP_COLUMNS])
+
+
+def popsan_table(runs: pd.DataFrame, task: str = "ant_v4", reps: int = 2000,
+                 seed: int = 0) -> pd.DataFrame:
+    """Paper Fig. 8's gaps as a table: the rows of :func:`popsan_comparison`
+    beside the paper's ratio (``paper_values.yaml``: 1.8x at 2 layers, 4.4x
+    for its 1-layer SNN, read as the cross-depth row), then, per PopSAN arm,
+    the same gap for every topology both nets ran (``comparison = "same
+    topology"``), since the paper does not say which widths it paired.
+    Columns: ``comparison, baseline, ours_arch, ours_median, baseline_arch,
+    baseline_median`` and :data:`GAP_COLUMNS`, ``paper ratio``."""
+    best = popsan_comparison(runs, task, reps=reps, seed=seed)
+    paper = paper_values()["popsan_ratio"].get(task, {})
+    best["paper ratio"] = best["comparison"].map(lambda c: paper.get(c, np.nan))
+    ok = scored(runs[runs["task"] == task])
+    rows = []
+    for arm in baseline_arms(nets_in(ok)):
+        for arch in arch_order(ok):
+            x = ok[(ok["net"] == "snn") & (ok["arch"] == arch)]["score"].to_numpy(float)
+            y = ok[(ok["net"] == arm) & (ok["arch"] == arch)]["score"].to_numpy(float)
+            if not (x.size and y.size):
+                continue
+            gap = median_gap(x, y, reps=reps, seed=group_seed(seed, task, "snn", arch, arm, arch))
+            rows.append(dict(comparison="same topology", baseline=arm, ours_arch=arch,
+                             ours_median=float(np.median(x)), baseline_arch=arch,
+                             baseline_median=float(np.median(y)), **gap))
+    cols = ["comparison", "baseline", "ours_arch", "ours_median", "baseline_arch",
+            "baseline_median", *GAP_COLUMNS, "paper ratio"]
+    return pd.concat([best, pd.DataFrame(rows, columns=cols[:-1])], ignore_index=True).reindex(columns=cols)
 
 
 def status_table(runs: pd.DataFrame) -> pd.DataFrame:

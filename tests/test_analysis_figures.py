@@ -3,6 +3,7 @@ plotted medians and Q1-Q3 bars are read back from the artists and compared."""
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 from matplotlib.collections import PolyCollection
 from matplotlib.colors import to_rgba
@@ -104,20 +105,30 @@ def test_tracking_loss_vs_params(sweep):
 
 def test_popsan_boxplots(sweep):
     fig = figures.popsan_boxplots(sweep.runs, "ant_v4")
-    assert len(fig.axes) == 2
-    for ax, layers, topo in zip(fig.axes, (1, 2), ([512], [512, 512])):
-        ours = base_score("snn", topo) + OFFSETS
-        theirs = base_score("popsan", topo) + OFFSETS
-        ratio = np.median(ours) / np.median(theirs)
-        assert ax.get_title() == f"{layers} layer{'s' if layers > 1 else ''}: median ratio {ratio:.2f}x"
+    # paper's order, 2 layers left and 1 layer right, then the cross-depth panel
+    assert [ax.get_title() for ax in fig.axes] == ["2 layers", "1 layer", "cross-depth: 1 vs 2 layers"]
+    for ax, (mine, theirs) in zip(fig.axes, (([512] * 2, [512] * 2), ([512], [512]), ([512], [512] * 2))):
+        ours = base_score("snn", mine) + OFFSETS
+        base = base_score("popsan", theirs) + OFFSETS
         medians = [line.get_ydata()[0] for line in ax.lines if line.get_gid() == "median"]
-        assert medians == [np.median(ours), np.median(theirs)]
+        assert medians == [np.median(ours), np.median(base)]
         boxes = [p.get_path().vertices[:, 1] for p in ax.patches]
-        assert [(b.min(), b.max()) for b in boxes] == [quartiles(ours)[::2], quartiles(theirs)[::2]]
+        assert [(b.min(), b.max()) for b in boxes] == [quartiles(ours)[::2], quartiles(base)[::2]]
         colours = [p.get_facecolor()[:3] for p in ax.patches]
         assert colours == [to_rgba("tab:green")[:3], to_rgba("tab:red")[:3]]
-    comp = figures.popsan_comparison(sweep.runs, "ant_v4")
-    assert list(comp["ours_arch"]) == ["[512] * 1", "[512] * 2"]
+        label = ax.get_xticklabels()[1].get_text()
+        ratio = np.median(ours) / np.median(base)
+        assert f"ratio {ratio:.2f}x [" in label and f"diff {np.median(ours) - np.median(base):+.0f} [" in label
+
+
+def test_popsan_boxplots_second_arm(sweep):
+    runs = sweep.runs
+    arm = runs[(runs["task"] == "ant_v4") & (runs["net"] == "popsan")].assign(net="popsan_own_ppo")
+    fig = figures.popsan_boxplots(pd.concat([runs, arm], ignore_index=True), "ant_v4")
+    for ax in fig.axes:
+        labels = [t.get_text().split("\n")[0] for t in ax.get_xticklabels()]
+        assert labels == ["SNN", "PopSAN", "PopSAN (own ppo)"]
+        assert [p.get_facecolor()[:3] for p in ax.patches][2] == to_rgba("tab:orange")[:3]
 
 
 def test_learning_curves(sweep):

@@ -90,7 +90,9 @@ def test_report_contents(full_report):
     assert md.count("| cartpole/ann/[8, 8] |") == 2  # its two failed attempts
     assert "0123456789abcdef" in md and "python -m sweep +experiment=synthetic" in md
     assert "495.19" in md and "489.22" in md  # Table 3's paper column
-    assert "| 1 | best at depth | [512] * 1 |" in md and "4.40 |" in md and "1.80 |" in md  # Fig. 8 ratios
+    assert "| 2 layers | popsan | [512] * 2 |" in md and "4.40 |" in md and "1.80 |" in md  # Fig. 8
+    assert "| cross-depth: 1 vs 2 layers | popsan | [512] * 1 | 652.50 | [512] * 2 |" in md
+    assert "survival bonus" in md and "difference of medians" in md
     assert "47.84" in md  # Table 2 Total row, paper column
 
 

@@ -14,6 +14,29 @@ except ImportError:
     from test_analysis_ledger import OFFSETS, base_score, synthetic_grid, write_ledger
 
 
+def test_median_gap_exact():
+    g = stats.median_gap([3, 4, 5], [1, 2, 3], reps=0)
+    assert (g["difference"], g["ratio"]) == (2.0, 2.0)
+    assert np.isnan([g["diff_low"], g["ratio_low"]]).all()
+    # a baseline median at or below zero: no ratio, the difference stays
+    g = stats.median_gap([3, 4, 5], [-2, 0, 1], reps=50)
+    assert g["difference"] == 4.0 and np.isnan([g["ratio"], g["ratio_low"], g["ratio_high"]]).all()
+    assert np.isfinite([g["diff_low"], g["diff_high"]]).all()
+
+
+def test_median_gap_intervals_from_the_bootstrap_replicates():
+    x, y = np.array([3.0, 4.0, 5.0, 9.0]), np.array([-1.0, 0.5, 3.0])
+    g = stats.median_gap(x, y, reps=400, seed=7)
+    mx = stats.stratified_bootstrap([x, y], lambda a, b: np.median(a, -1), reps=400, seed=7)
+    my = stats.stratified_bootstrap([x, y], lambda a, b: np.median(b, -1), reps=400, seed=7)
+    np.testing.assert_allclose([g["diff_low"], g["diff_high"]], np.percentile(mx - my, [2.5, 97.5]))
+    assert g["ratio"] == 4.5 / 0.5
+    # y's median is <= 0 in about half the replicates: the ratio is unbounded above
+    assert (my <= 0).mean() > 0.025 and g["ratio_high"] == np.inf
+    r = np.sort(np.where(my > 0, mx / np.where(my > 0, my, 1), np.inf))
+    assert g["ratio_low"] == r[int(np.ceil(0.025 * 400)) - 1]  # an order statistic
+
+
 def test_quartiles_exact():
     assert stats.quartiles([1, 2, 3, 4]) == (1.75, 2.5, 3.25)
     assert stats.quartiles([5.0]) == (5.0, 5.0, 5.0)
@@ -202,7 +225,7 @@ def test_a_groups_interval_does_not_depend_on_the_other_groups(tmp_path):
 
 def test_one_tie_rule_for_best_topology_everywhere(tmp_path):
     """Equal medians: the smaller network wins, in Table 3 and in Fig. 8's selection alike."""
-    from analysis import figures, tables
+    from analysis import tables
     from analysis.load import load
     from analysis.stats import best_topology
     try:
@@ -215,5 +238,9 @@ def test_one_tie_rule_for_best_topology_everywhere(tmp_path):
         r["score"] = 400.0 + r["seed"]   # every topology ties
     runs = load(write_ledger(tmp_path, rows)).runs
     assert best_topology(runs, "cartpole", "snn") == "[16] * 1"
-    assert figures.best_arch(runs, "cartpole", "snn") == "[16] * 1"
+    rows = synthetic_grid("ant_v4", nets=("snn", "popsan"), topologies=([128], [16]), updates=2)
+    for r in rows:
+        r["score"] = 400.0 + r["seed"]
+    ant = load(write_ledger(tmp_path / "ant", rows)).runs
+    assert set(tables.popsan_comparison(ant, reps=0)["ours_arch"]) == {"[16] * 1"}  # Fig. 8's selection
     assert tables.best_table(runs).iloc[0]["arch"] == "[16] * 1"

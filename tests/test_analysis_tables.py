@@ -29,7 +29,8 @@ def test_paper_values_cite_tables():
     assert pv["best"]["cartpole"] == {"ann": {"layers": 4, "score": 495.19},
                                       "snn": {"layers": 1, "score": 489.22}}
     assert pv["best"]["ant"]["ann"]["score"] == 6371.29 and pv["best"]["ant"]["snn"]["score"] == 5405.94
-    assert pv["popsan_ratio"]["ant_v4"] == {1: 4.4, 2: 1.8}
+    assert pv["popsan_ratio"]["ant_v4"] == {"2 layers": 1.8, "cross-depth: 1 vs 2 layers": 4.4}
+    assert set(pv["popsan_ratio"]["ant_v4"]) <= {label for label, _, _ in tables.FIG8_PANELS}
     assert len(pv["runtime"]["cartpole"]) == len(pv["runtime"]["ant"]) == 31  # 30 + Total
     assert pv["runtime"]["ant"]["Total"] == [459.96, 238.18, 313.56, 135.10]
     text = tables.PAPER_VALUES.read_text()
@@ -67,15 +68,52 @@ def test_best_table(runs):
 
 
 def test_popsan_table(runs):
-    t = tables.popsan_table(runs)
-    best = t[t["comparison"] == "best at depth"].set_index("layers")
-    assert best.loc[1, "ours_arch"] == "[512] * 1" and best.loc[2, "ours_arch"] == "[512] * 2"
-    assert best.loc[1, "ratio"] == np.median(base_score("snn", [512]) + OFFSETS) / \
-        np.median(base_score("popsan", [512]) + OFFSETS)
-    assert list(best["paper ratio"]) == [4.4, 1.8]
+    t = tables.popsan_table(runs, reps=0)
+    best = t[t["comparison"] != "same topology"].set_index("comparison")
+    # the paper's order: 2 layers (left), 1 layer (right), then the cross-depth reading of 4.4x
+    assert list(best.index) == ["2 layers", "1 layer", "cross-depth: 1 vs 2 layers"]
+    assert best.loc["2 layers", "ours_arch"] == "[512] * 2" and best.loc["1 layer", "ours_arch"] == "[512] * 1"
+    cross = best.loc["cross-depth: 1 vs 2 layers"]
+    assert (cross["ours_arch"], cross["baseline_arch"]) == ("[512] * 1", "[512] * 2")
+    ours, theirs = np.median(base_score("snn", [512]) + OFFSETS), np.median(base_score("popsan", [512] * 2) + OFFSETS)
+    assert cross["ratio"] == ours / theirs and cross["difference"] == ours - theirs == 654 - 619
+    assert list(best["paper ratio"].fillna(0)) == [1.8, 0, 4.4]
     same = t[t["comparison"] == "same topology"]
     assert list(same["ours_arch"]) == ["[256] * 1", "[512] * 1", "[512] * 2"]
-    assert same["paper ratio"].isna().all()
+    assert same["paper ratio"].isna().all() and (same["baseline"] == "popsan").all()
+
+
+def _with_second_arm(runs, shift=0.0, negative=False):
+    """A second PopSAN arm (e.g. its authors' PPO recipe) as net popsan_own, its
+    returns the first arm's shifted (or negated)."""
+    arm = runs[(runs["task"] == "ant_v4") & (runs["net"] == "popsan")].copy()
+    arm["net"] = "popsan_own"
+    arm["score"] = -arm["score"] if negative else arm["score"] + shift
+    arm["run_id"] = arm["run_id"] + "/own"
+    return pd.concat([runs, arm], ignore_index=True)
+
+
+def test_a_second_popsan_arm_gets_its_own_rows_and_ratios(runs):
+    both = _with_second_arm(runs, shift=100.0)
+    comp = tables.popsan_comparison(both, reps=200)
+    assert list(comp["baseline"]) == ["popsan"] * 3 + ["popsan_own"] * 3
+    own = comp[comp["baseline"] == "popsan_own"].set_index("comparison")
+    first = comp[comp["baseline"] == "popsan"].set_index("comparison")
+    np.testing.assert_allclose(own["difference"], first["difference"] - 100.0)
+    np.testing.assert_allclose(own["ratio"], first["ours_median"] / (first["baseline_median"] + 100.0))
+    # each row's resampling stream comes from its key: the popsan rows do not move when an arm is added
+    alone = tables.popsan_comparison(runs, reps=200).set_index("comparison")
+    pd.testing.assert_frame_equal(alone, first)
+    assert (own["ratio_low"] <= own["ratio"]).all() and (own["ratio"] <= own["ratio_high"]).all()
+    same = tables.popsan_table(both, reps=0)
+    assert (same["comparison"] == "same topology").sum() == 6
+
+
+def test_no_ratio_where_a_median_is_not_positive(runs):
+    comp = tables.popsan_comparison(_with_second_arm(runs, negative=True), reps=100)
+    own = comp[comp["baseline"] == "popsan_own"]
+    assert own[["ratio", "ratio_low", "ratio_high"]].isna().all().all()
+    assert (own["difference"] > 0).all() and own["diff_low"].notna().all()  # the difference still shows
 
 
 def test_status_and_problems(tmp_path):
