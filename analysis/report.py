@@ -31,7 +31,7 @@ import matplotlib
 import pandas as pd
 from matplotlib.figure import Figure
 
-from analysis import claims, figures, search, stats, tables
+from analysis import claims, figures, policies, search, stats, tables
 from analysis.load import (FINISHED_STATUSES, Sweep, complete_seed_rounds, first_rounds, load, nets_in, scored, tasks_in,
                            with_evaluation)
 
@@ -57,6 +57,8 @@ class Block:
     digits: dict[str, int] | int = 2
     name: str = ""
     png: bytes = b""
+    ext: str = "png"
+    """A figure's image format: ``png`` (with an SVG beside it) or ``gif`` (a clip)."""
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
@@ -100,7 +102,7 @@ class _Builder:
     def remove_stale(self):
         """Delete figures and tables an earlier report left that this one did
         not write (e.g. of a task since dropped), so the folder matches the report."""
-        for sub, suffixes in (("figures", {".png", ".svg"}), ("tables", {".tex"})):
+        for sub, suffixes in (("figures", {".png", ".svg", ".gif"}), ("tables", {".tex"})):
             for path in (self.out_dir / sub).iterdir():
                 if path.suffix in suffixes and path not in self.written:
                     path.unlink()
@@ -132,6 +134,22 @@ class _Builder:
                 _write_atomic(path, buf.getvalue())
         self.written |= {png_path, png_path.with_suffix(".svg")}
         self.blocks.append(Block("figure", caption, name=name, png=png_path.read_bytes()))
+
+
+    def clip(self, name: str, make, caption) -> str:
+        """An animated GIF figure: ``make(path)`` writes it and returns (an error
+        or "", what it made), ``caption(what it made)`` says what it shows.
+        Written beside and renamed, as every file here. Returns the error."""
+        path = self.out_dir / "figures" / f"{_slug(name)}.gif"
+        tmp = path.with_name(f".{path.stem}.partial.gif")
+        error, info = make(tmp)
+        if error:
+            tmp.unlink(missing_ok=True)
+            return error
+        os.replace(tmp, path)
+        self.written.add(path)
+        self.blocks.append(Block("figure", caption(info), name=path.stem, png=path.read_bytes(), ext="gif"))
+        return ""
 
 
 # ---------------------------------------------------------------------------
@@ -277,6 +295,8 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
     b.para(f"Score: {_score_description(task, evaluation)}. Networks: "
            f"{', '.join(figures.net_title(n) for n in sec.nets)}. {len(ok)} scored runs.")
     _figures(b, sec, sweep.curves)
+    if evaluation == "final" and task in policies.RL_TASKS:
+        _policies(b, sweep, sec)
     _tables(b, sec)
     _statistics(b, sec)
 
@@ -321,6 +341,32 @@ def _figures(b: _Builder, sec: _Section, curves: pd.DataFrame):
         b.figure(figures.learning_curves(curves, runs, task), f"{key}_learning_curves",
                  f"{title}: learning curves of the best 3 topologies per net, "
                  "median and Q1-Q3 over seeds.")
+
+
+def _policies(b: _Builder, sweep: Sweep, sec: _Section):
+    """Per net, a clip of the best run's policy (analysis/policies.py), or one
+    line on how to get them where the sweep kept no checkpoints."""
+    b.heading("Policies", 3)
+    if not policies.has_checkpoints(sweep):
+        b.para(policies.HOW_TO_GET_THEM)
+        return
+    for _, run in policies.best_runs(sweep.runs, sec.task).iterrows():
+        seed, which = int(run["seed"]), run["which"]
+        what = (f"{figures.net_title(run['net'])}, seed {seed} of {run['arch']} (its best topology), "
+                f"{'best checkpoint' if which == 'best' else 'final policy'}, evaluation return "
+                f"{run['score']:.1f}")
+        path = policies.checkpoint_path(sweep, run)
+        if not path.is_file():
+            b.para(f"{what}: no checkpoint at `{path}`.")
+            continue
+        error = b.clip(f"{sec.key}_{run['net']}_policy",
+                       lambda out, path=path, seed=seed, which=which: policies.render(path, out, which, seed),
+                       lambda shown, what=what: (
+                           f"{sec.title}: {what}; the first {shown.get('seconds', '?')} s of its first "
+                           "evaluation episode, at simulated speed"
+                           + (" (the episode ended there)" if shown.get("episode_done") else "") + "."))
+        if error:
+            b.para(f"{what}: no clip ({error}).")
 
 
 SURVIVAL_NOTE = (
@@ -503,8 +549,8 @@ def _render_md(blocks: Sequence[Block]) -> str:
             out.append(f"*{bl.text}* (LaTeX: `tables/{bl.name}.tex`)\n\n"
                        + tables.to_markdown(bl.df, bl.digits))
         elif bl.kind == "figure":
-            out.append(f"![{bl.text}](figures/{bl.name}.png)\n\n*{bl.text}* "
-                       f"([SVG](figures/{bl.name}.svg))\n")
+            out.append(f"![{bl.text}](figures/{bl.name}.{bl.ext})\n\n*{bl.text}*"
+                       + (f" ([SVG](figures/{bl.name}.svg))" if bl.ext == "png" else "") + "\n")
         elif bl.kind == "code":
             out.append("```\n" + bl.text + "\n```\n")
         elif bl.kind == "details":
@@ -545,7 +591,7 @@ def _render_html(blocks: Sequence[Block], title: str) -> str:
         elif bl.kind == "figure":
             data = base64.b64encode(bl.png).decode("ascii")
             out.append(f'<figure><img alt="{html.escape(bl.text)}" '
-                       f'src="data:image/png;base64,{data}"><figcaption>'
+                       f'src="data:image/{bl.ext};base64,{data}"><figcaption>'
                        f"{html.escape(bl.text)}</figcaption></figure>")
         elif bl.kind == "code":
             out.append(f"<pre>{html.escape(bl.text)}</pre>")

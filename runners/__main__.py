@@ -2,10 +2,14 @@
 
     python -m runners task=cartpole net=snn topology=[64] seeds=0,1 ppo.updates=50 checkpoint=policy.pt
     python -m runners evaluate checkpoint=policy.pt [which=final|best] [envs=N]
+    python -m runners evaluate checkpoint=policy.pt video=policy.gif [which=best|final] [seed=S] [frames=N]
 
 The second re-evaluates a saved policy (model and scalers restored): with the
 run's own evaluation envs it prints exactly the run's ``eval_return`` (or
-``eval_return_best``).
+``eval_return_best``). The third watches one seed of it instead (default the
+first; ``which`` defaults there to the best checkpoint where the run has one):
+an animated GIF, or with ``.png`` a strip of frames, of the start of its first
+evaluation episode (runners/render.py).
 
 Arguments are ``key=value`` over :class:`runners.RunSpec` fields (nested with
 dots); values are parsed as YAML-ish literals (numbers, lists, booleans).
@@ -62,13 +66,24 @@ def _fail(message: str):
 
 
 def evaluate(argv: list[str]) -> int:
-    from .run import evaluate_checkpoint
-
     opts = dict(a.split("=", 1) for a in argv if "=" in a)
-    unknown = sorted(set(opts) - {"checkpoint", "which", "envs"}) + [a for a in argv if "=" not in a]
+    unknown = sorted(set(opts) - {"checkpoint", "which", "envs", "video", "seed", "frames"}) \
+        + [a for a in argv if "=" not in a]
     if unknown or "checkpoint" not in opts:
         _fail(f"usage: python -m runners evaluate checkpoint=PATH [which=final|best] [envs=N]"
-              f"{f' (unknown: {unknown[0]})' if unknown else ''}")
+              f" | [video=OUT.gif|OUT.png] [seed=S] [frames=N]{f' (unknown: {unknown[0]})' if unknown else ''}")
+    if "video" in opts:  # watch one seed instead of scoring all (runners/render.py)
+        from .render import render_checkpoint
+
+        try:
+            shown = render_checkpoint(opts["checkpoint"], opts["video"], opts.get("which"),
+                                      int(opts["seed"]) if "seed" in opts else None, int(opts.get("frames", 40)))
+        except (OSError, ValueError, KeyError, RuntimeError) as e:
+            _fail(str(e))
+        print(json.dumps({"checkpoint": opts["checkpoint"], **shown}))
+        return 0
+    from .run import evaluate_checkpoint
+
     try:
         returns = evaluate_checkpoint(opts["checkpoint"], opts.get("which", "final"), int(opts.get("envs", 0)))
     except (OSError, ValueError, KeyError) as e:

@@ -1,0 +1,307 @@
+"""Watch a saved policy: roll out one seed of a checkpoint and write what it does
+as an animated GIF or as a strip of frames in one PNG.
+
+    python -m runners evaluate checkpoint=SWEEP/checkpoints/JOB.pt which=best video=ant.gif [seed=S] [frames=N]
+
+The rollout is the evaluation's (runners.run): the policy's mean action, the
+first evaluation environment of the chosen seed, from its own initial state,
+until the episode ends or ``frames * stride`` steps have passed. Frames:
+
+- MuJoCo tasks (``ant``, ``ant_v4``): MuJoCo's offscreen renderer
+  (:class:`mujoco.Renderer`), a camera tracking the torso. Headless, it needs
+  an OpenGL backend chosen by ``MUJOCO_GL`` before mujoco is first imported:
+  importing this module sets ``egl`` when the variable is unset and there is
+  no display (``osmesa`` also works where libOSMesa is installed).
+- ``cartpole``: drawn with matplotlib from the state (cart, pole, rail ends).
+
+Both formats are written with Pillow (matplotlib's own dependency): no ffmpeg
+or other system binary, and either embeds in a self-contained HTML page as a
+``data:`` image. A GIF plays at the simulation's own speed (frame time =
+``stride`` control steps).
+"""
+from __future__ import annotations
+
+import os
+
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"  # mujoco picks its GL backend when first imported
+
+import importlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+FORMATS = (".gif", ".png")
+"""``video=PATH`` suffixes: an animated GIF, or a PNG strip of the frames side by side."""
+
+STRIP_FRAMES = 8
+"""Frames in a PNG strip (evenly spaced over the rollout)."""
+
+MUJOCO_TASKS = ("ant", "ant_v4")
+
+
+FRAME_SECONDS = 0.1
+"""Simulated time between two frames by default (the stride is rounded to whole control steps)."""
+
+
+@dataclass
+class Rollout:
+    """The first part of one episode of one seed, sampled every ``stride`` steps.
+
+    ``states``: [F, D], the state before the action of every ``stride``-th
+    control step: qpos (MuJoCo tasks) or (x, x_dot, theta, theta_dot)
+    (cartpole). ``dt``: seconds per control step. ``steps``: control steps
+    run; ``episode_return``: their rewards summed; ``done``: whether the
+    episode ended within them. ``env``: the environment (its model or params
+    draw the frames).
+    """
+
+    task: str
+    seed: int
+    states: np.ndarray
+    stride: int
+    dt: float
+    steps: int
+    episode_return: float
+    done: bool
+    env: object
+
+
+def load_policy(path: str | Path, which: str | None = None):
+    """(spec, agent) of a checkpoint written by runners.run.run_group, model and
+    scalers restored on the CPU as in runners.run.evaluate_checkpoint (a copy of
+    those lines, kept here so that this module stays apart from run.py while
+    that is reshaped; one of them should call the other afterwards).
+    ``which``: ``final``, ``best``, or None for the best checkpoint where the
+    run has one, else the final policy. Returns (spec, agent, which)."""
+    from .envs.base import member_generators
+    from .networks import build_model
+    from .ppo import PPO
+    from .spec import RunSpec
+    from .tasks import make_env
+
+    if which not in ("final", "best", None):
+        raise ValueError(f"which: '{which}'; allowed: final, best")
+    saved = torch.load(path, map_location="cpu", weights_only=False)
+    spec = RunSpec.from_dict(saved["spec"])
+    if which is None:
+        which = "best" if saved.get("best") is not None else "final"
+    if spec.task not in ("cartpole", *MUJOCO_TASKS):
+        raise ValueError(f"task '{spec.task}' has no environment to watch; video is for cartpole, "
+                         + ", ".join(MUJOCO_TASKS))
+    state = saved if which == "final" else saved.get("best")
+    if state is None:
+        raise ValueError(f"{path} holds no best checkpoint (the run had none, or ppo.checkpoint_interval=0)")
+    spec.device = "cpu"
+    device = torch.device("cpu")
+    env = make_env(spec.task, spec.seeds, 1, device, **spec.task_options)
+    model = build_model(spec.net, len(spec.seeds), env.obs_dim, env.act_dim, spec.topology,
+                        member_generators(spec.seeds, "cpu", salt=2), spec.snn, spec.popsan).to(device)
+    agent = PPO(model, spec.ppo, env.obs_dim, device, member_generators(spec.seeds, device, salt=3))
+    agent.load_state_dicts({part: state[part] for part in ("model", "obs_scaler", "value_scaler")})
+    return spec, agent, which
+
+
+def rollout(spec, agent, seed: int | None = None, frames: int = 40, stride: int | None = None) -> Rollout:
+    """Run the policy of ``seed`` (default the spec's first) on its first
+    evaluation environment (the initial state its evaluation starts from) for
+    ``frames * stride`` control steps or until the episode ends, keeping every
+    ``stride``-th state (default: :data:`FRAME_SECONDS` of simulated time)."""
+    from .run import EVAL_SEED_OFFSET
+    from .tasks import make_env
+
+    if seed is None:
+        seed = spec.seeds[0]
+    if seed not in spec.seeds:
+        raise ValueError(f"seed: {seed}; allowed: {', '.join(map(str, spec.seeds))} (the checkpoint's seeds)")
+    m = spec.seeds.index(seed)
+    env = make_env(spec.task, [s + EVAL_SEED_OFFSET for s in spec.seeds], 1, torch.device("cpu"),
+                   **spec.task_options)
+    dt = _control_dt(env)
+    stride = stride or max(1, round(FRAME_SECONDS / dt))
+    obs = env.reset()
+    state = agent.model.initial_state(1, agent.device)
+    states, total, done, steps = [], 0.0, False, 0
+    with torch.no_grad():
+        for steps in range(1, min(frames * stride, env.max_episode_steps) + 1):
+            if (steps - 1) % stride == 0:
+                states.append(_physical_state(env, m))
+            mean, _, state = agent.policy(obs, state)
+            obs, reward, terminated, truncated = env.step(mean)
+            total += float(reward[m, 0])
+            if bool(terminated[m, 0] | truncated[m, 0]):
+                done = True
+                break
+    return Rollout(spec.task, seed, np.stack(states), stride, dt, steps, total, done, env)
+
+
+def _physical_state(env, member: int) -> np.ndarray:
+    if hasattr(env, "qpos"):  # MuJoCo tasks
+        return env.qpos[member, 0].detach().cpu().numpy().astype(np.float64).copy()
+    return env.state[member, 0].detach().cpu().numpy().astype(np.float64).copy()
+
+
+def _control_dt(env) -> float:
+    if hasattr(env, "dt"):  # ant_v4
+        return float(env.dt)
+    return float(env.p.dt)  # cartpole, ant
+
+
+# ---------------------------------------------------------------------------
+# Frames
+
+
+def mujoco_frames(model, qpos: np.ndarray, height: int = 180, width: int = 240,
+                  distance: float = 3.5) -> list[np.ndarray]:
+    """``qpos: [T, nq]`` -> T frames ``[height, width, 3]`` uint8, rendered
+    offscreen by :class:`mujoco.Renderer` with a camera ``distance`` metres
+    from the first body below the world (the torso), following it. (Not the
+    model's extent: Gymnasium's floor plane makes that tens of metres.)"""
+    import copy
+
+    import mujoco
+
+    model = _lit(copy.copy(model))
+    data = mujoco.MjData(model)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
+    cam.trackbodyid = 1
+    cam.distance = distance
+    cam.elevation = -20.0
+    cam.azimuth = 135.0
+    _bind_gl_backend()
+    frames = []
+    try:
+        renderer = mujoco.Renderer(model, height, width)
+    except Exception as e:  # the GL backend: say which variable chooses it
+        raise RuntimeError(f"MuJoCo cannot render offscreen here (MUJOCO_GL={os.environ.get('MUJOCO_GL', '')!r}): "
+                           f"{e}. Set MUJOCO_GL=egl or osmesa before mujoco is imported") from e
+    try:
+        for q in qpos:
+            data.qpos[:] = q
+            mujoco.mj_forward(model, data)
+            renderer.update_scene(data, camera=cam)
+            frames.append(renderer.render().copy())
+    finally:
+        renderer.close()
+    return frames
+
+
+def _bind_gl_backend() -> None:
+    """Use the OpenGL backend ``MUJOCO_GL`` names even where mujoco was imported
+    before it was set (by a caller importing mujoco first): mujoco reads the
+    variable once, at import, into ``gl_context.GLContext``, which the
+    renderer looks up each time it is built."""
+    from mujoco.rendering.classic import gl_context
+
+    want = os.environ.get("MUJOCO_GL", "").lower()
+    current = getattr(getattr(gl_context, "GLContext", None), "__module__", "")
+    if want in ("egl", "osmesa") and current != f"mujoco.{want}":
+        gl_context.GLContext = importlib.import_module(f"mujoco.{want}").GLContext
+
+
+def _lit(model):
+    """A model without lights (the Isaac-style ant) gets a brighter headlight, a
+    pale floor and an orange body, so its frames are not grey on grey.
+    ``model``: a copy, changed in place and returned."""
+    import mujoco
+
+    if model.nlight == 0:
+        model.vis.headlight.ambient[:] = 0.35
+        model.vis.headlight.diffuse[:] = 0.65
+        plain_planes = (model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE) & (model.geom_matid < 0)
+        model.geom_rgba[plain_planes] = (0.78, 0.84, 0.90, 1.0)
+        default_grey = (model.geom_rgba == (0.5, 0.5, 0.5, 1.0)).all(axis=1) & ~plain_planes
+        model.geom_rgba[default_grey] = (0.85, 0.55, 0.30, 1.0)
+    return model
+
+
+def cartpole_frames(states: np.ndarray, height: int = 180, width: int = 240,
+                    rail: float = 3.0, pole_length: float = 1.0) -> list[np.ndarray]:
+    """``states: [T, 4]`` (x, x_dot, theta, theta_dot; theta = 0 upright) -> T
+    frames ``[height, width, 3]`` uint8 drawn with matplotlib: the cart on its
+    rail (ends at +-``rail``, where the episode terminates) and the pole."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Rectangle
+
+    dpi = 100
+    fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_axes((0, 0, 1, 1))
+    ax.set_xlim(-rail - 0.4, rail + 0.4)
+    span = (rail + 0.4) * 2 * height / width
+    ax.set_ylim(-0.35 * span, 0.65 * span)
+    ax.set_axis_off()
+    ax.plot([-rail, rail], [0, 0], color="0.5", lw=1)
+    for end in (-rail, rail):
+        ax.plot([end, end], [-0.12, 0.12], color="tab:red", lw=2)
+    cart = Rectangle((0, 0), 0.5, 0.25, color="tab:blue")
+    ax.add_patch(cart)
+    (pole,) = ax.plot([], [], color="tab:brown", lw=4, solid_capstyle="round")
+    frames = []
+    for x, _, th, _ in np.asarray(states, float):
+        cart.set_xy((x - 0.25, -0.125))
+        pole.set_data([x, x + pole_length * math.sin(th)], [0.0, pole_length * math.cos(th)])
+        canvas.draw()
+        frames.append(np.asarray(canvas.buffer_rgba())[..., :3].copy())
+    return frames
+
+
+def frames_of(r: Rollout, height: int = 180, width: int = 240) -> list[np.ndarray]:
+    """The frames of a rollout, by task."""
+    if r.task in MUJOCO_TASKS:
+        return mujoco_frames(r.env.model, r.states, height, width)
+    if r.task == "cartpole":
+        p = r.env.p
+        return cartpole_frames(r.states, height, width, rail=p.reset_dist, pole_length=p.pole_length)
+    raise ValueError(f"task '{r.task}': no renderer; allowed: cartpole, {', '.join(MUJOCO_TASKS)}")
+
+
+def write_gif(frames: list[np.ndarray], path: str | Path, frame_seconds: float) -> None:
+    """An animated GIF, looping, ``frame_seconds`` per frame (GIF counts in 10 ms)."""
+    from PIL import Image
+
+    images = [Image.fromarray(f) for f in frames]
+    images[0].save(path, format="GIF", save_all=True, append_images=images[1:],
+                   duration=max(20, int(round(1000 * frame_seconds / 10)) * 10), loop=0, optimize=False)
+
+
+def write_strip(frames: list[np.ndarray], path: str | Path, n: int = STRIP_FRAMES) -> None:
+    """``n`` frames evenly spaced over ``frames``, side by side in one PNG."""
+    from PIL import Image
+
+    picks = [frames[i] for i in np.linspace(0, len(frames) - 1, min(n, len(frames))).round().astype(int)]
+    gap = np.full((picks[0].shape[0], 4, 3), 255, dtype=np.uint8)  # a white line between frames
+    row = [part for f in picks for part in (f, gap)][:-1]
+    Image.fromarray(np.concatenate(row, axis=1)).save(path, format="PNG")
+
+
+def render_checkpoint(path: str | Path, video: str | Path, which: str | None = None, seed: int | None = None,
+                      frames: int = 40, stride: int | None = None, height: int = 180,
+                      width: int = 240) -> dict:
+    """Roll out one seed of a checkpoint (:func:`rollout`) and write ``video``
+    (``.gif`` or a ``.png`` strip, :data:`FORMATS`); ``which`` as
+    :func:`load_policy`. Returns what was written:
+    ``video, task, seed, which, frames, steps, seconds, episode_return,
+    episode_done`` (the return is over the steps rolled out, not a full
+    evaluation)."""
+    video = Path(video)
+    if video.suffix.lower() not in FORMATS:
+        raise ValueError(f"video: '{video}'; allowed suffixes: {', '.join(FORMATS)}")
+    if frames < 1:
+        raise ValueError(f"frames: {frames}; allowed: >= 1")
+    spec, agent, which = load_policy(path, which)
+    r = rollout(spec, agent, seed, frames, stride)
+    picture = frames_of(r, height, width)
+    video.parent.mkdir(parents=True, exist_ok=True)
+    if video.suffix.lower() == ".gif":
+        write_gif(picture, video, r.dt * r.stride)
+    else:
+        write_strip(picture, video)
+    return {"video": str(video), "task": r.task, "seed": r.seed, "which": which, "frames": len(picture),
+            "steps": r.steps, "seconds": round(r.steps * r.dt, 3),
+            "episode_return": r.episode_return, "episode_done": r.done}
