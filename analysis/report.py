@@ -16,6 +16,7 @@ from __future__ import annotations
 import base64
 import dataclasses
 import datetime as dt
+import functools
 import html
 import io
 import tempfile
@@ -27,6 +28,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import markdown
 import matplotlib
 import pandas as pd
 from matplotlib.figure import Figure
@@ -532,10 +534,28 @@ def _methods(b: _Builder):
 # Rendering
 
 
-def _inline_md_to_html(text: str) -> str:
-    text = html.escape(text)
-    text = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", text)
-    return re.sub(r"`(.+?)`", r"<code>\1</code>", text)
+@functools.cache
+def _markdown() -> markdown.Markdown:
+    """Python-Markdown for the report's headings and paragraphs (the same text
+    report.md holds). Raw HTML and entities are text here, never markup: the
+    paragraphs quote ledger values (names, paths, reasons), so they are
+    escaped as any other text (Python-Markdown has no safe mode; removing
+    these three processors is its documented way)."""
+    md = markdown.Markdown(output_format="html")
+    md.preprocessors.deregister("html_block")
+    md.inlinePatterns.deregister("html")
+    md.inlinePatterns.deregister("entity")
+    return md
+
+
+def _md_to_html(text: str, inline: bool = False) -> str:
+    """``text`` (Markdown) as HTML; ``inline``: without the paragraph around it (a heading's)."""
+    md = _markdown()
+    md.reset()
+    out = md.convert(text)
+    if inline and out.startswith("<p>") and out.endswith("</p>"):
+        out = out[3:-4]
+    return out
 
 
 def _render_md(blocks: Sequence[Block]) -> str:
@@ -579,12 +599,12 @@ def _render_html(blocks: Sequence[Block], title: str) -> str:
            if bl.kind == "heading" and bl.level == 2]
     for i, bl in enumerate(blocks):
         if bl.kind == "heading":
-            out.append(f'<h{bl.level} id="s{i}">{_inline_md_to_html(bl.text)}</h{bl.level}>')
+            out.append(f'<h{bl.level} id="s{i}">{_md_to_html(bl.text, inline=True)}</h{bl.level}>')
             if bl.level == 1 and toc:
                 out.append('<nav class="toc">Contents: ' + " | ".join(
-                    f'<a href="#{a}">{_inline_md_to_html(t)}</a>' for a, t in toc) + "</nav>")
+                    f'<a href="#{a}">{_md_to_html(t, inline=True)}</a>' for a, t in toc) + "</nav>")
         elif bl.kind == "para":
-            out.append(f"<p>{_inline_md_to_html(bl.text)}</p>")
+            out.append(_md_to_html(bl.text))
         elif bl.kind == "table":
             out.append(f'<p class="caption">{html.escape(bl.text)}</p>'
                        + tables.to_html(bl.df, bl.digits))

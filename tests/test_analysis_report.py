@@ -110,6 +110,21 @@ def test_html_self_contained(full_report):
     assert "<table>" in text and "Provenance" in text
 
 
+def test_html_paragraphs_are_markdown_and_ledger_text_stays_text(full_report, tmp_path):
+    """Headings and paragraphs go through Python-Markdown (what report.md says, as
+    HTML); raw HTML in ledger values is shown, not interpreted."""
+    _, html_path = full_report
+    text = html_path.read_text()
+    assert "<strong>2 runs still missing</strong>" in text and "<code>python -m analysis</code>" in text
+    assert "**" not in text.split("<body>", 1)[1].split("<pre>", 1)[0]
+    write_ledger(tmp_path, synthetic_grid("cartpole", topologies=([8],), updates=2),
+                 meta={"name": "<img src=x onerror=alert(1)> & `co<de>`", "device": "<b>cpu</b>"})
+    text = report.write_report(tmp_path).read_text()
+    assert "<img src=x" not in text and "<b>cpu" not in text
+    assert "&lt;img src=x onerror=alert(1)&gt; &amp;" in text and "<code>co&lt;de&gt;</code>" in text
+    assert "&lt;b&gt;cpu&lt;/b&gt;" in text
+
+
 def test_report_is_deterministic(tmp_path):
     write_ledger(tmp_path / "s", synthetic_grid("cartpole", topologies=([8], [8, 8], [64])))
     report.write_report(tmp_path / "s", tmp_path / "a")
