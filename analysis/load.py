@@ -57,11 +57,6 @@ def higher_is_better(task: str) -> bool:
     return task not in LOSS_TASKS
 
 
-def score_name(task: str) -> str:
-    """The ledger column a task is scored by: ``eval_loss`` or ``eval_return``."""
-    return "eval_loss" if task in LOSS_TASKS else "eval_return"
-
-
 def arch_label(topology: Sequence[int]) -> str:
     """The paper's label of a topology: ``[64, 64]`` -> ``"[64] * 2"``.
 
@@ -155,17 +150,6 @@ def _json(text, default=None):
         return json.loads(text)
     except (TypeError, ValueError):
         return text
-
-
-def read_meta(path: Path | str) -> dict:
-    """The ``meta`` table of a ledger as a dict key -> decoded JSON value."""
-    con = _connect(ledger_path(path))
-    try:
-        if "meta" not in _tables(con):
-            return {}
-        return {k: _json(v) for k, v in con.execute("SELECT key, value FROM meta")}
-    finally:
-        con.close()
 
 
 def _read_table(con: sqlite3.Connection, name: str) -> pd.DataFrame:

@@ -433,12 +433,12 @@ def _statistics(b: _Builder, sec: _Section):
 def _improvement_tables(b: _Builder, sec: _Section, x: str, y: str):
     task, key, title = sec.task, sec.key, sec.title
     xt, yt = figures.net_title(x), figures.net_title(y)
-    same = stats.improvement_same_topology(sec.runs, task, x, y, BOOTSTRAP_REPS, SEED)
+    same = stats.improvement(sec.runs, task, x, y, by="topology", reps=BOOTSTRAP_REPS, seed=SEED)
     if not same.empty:
         b.table(same.drop(columns=["task"]), f"{key}_poi_{x}_{y}_topology",
                 f"{title}: P({xt} beats {yt}) at the same topology, 95% bootstrap CI",
                 digits={"n_": 0})
-    matched = stats.improvement_matched_params(sec.runs, task, x, y, reps=BOOTSTRAP_REPS, seed=SEED)
+    matched = stats.improvement(sec.runs, task, x, y, by="params", reps=BOOTSTRAP_REPS, seed=SEED)
     if not matched.empty:
         b.table(matched.drop(columns=["task"]), f"{key}_poi_{x}_{y}_params",
                 f"{title}: P({xt} beats {yt}) at matched parameter count "

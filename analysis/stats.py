@@ -302,39 +302,6 @@ def _scores(runs: pd.DataFrame, task: str, net: str, arch: str | None = None) ->
     return oriented(sel["score"].to_numpy(float), task)
 
 
-def improvement_same_topology(
-    runs: pd.DataFrame, task: str, x_net: str = "snn", y_net: str = "ann",
-    reps: int = 2000, seed: int = 0,
-) -> pd.DataFrame:
-    """P(x_net beats y_net) at each topology run by both, and their mean.
-
-    One row per shared arch (``poi, low, high`` with a bootstrap CI over the
-    two nets' seeds) and a last row ``arch = "all (mean)"``: the mean over
-    topologies, with a bootstrap stratified by topology and net. Orientation
-    follows the task (for a loss, "beats" means a lower loss).
-    """
-    ok = scored(runs[runs["task"] == task])
-    archs = sorted(set(ok.loc[ok["net"] == x_net, "arch"]) & set(ok.loc[ok["net"] == y_net, "arch"]),
-                   key=lambda a: (ok.loc[ok["arch"] == a, "width"].iloc[0],
-                                  ok.loc[ok["arch"] == a, "layers"].iloc[0]))
-    rows, xs, ys = [], [], []
-    for arch in archs:
-        x, y = _scores(ok, task, x_net, arch), _scores(ok, task, y_net, arch)
-        xs.append(x)
-        ys.append(y)
-        est, low, high = bootstrap_ci([x, y], probability_of_improvement, reps=reps,
-                                      seed=group_seed(seed, task, x_net, y_net, arch))
-        rows.append(dict(task=task, arch=arch, n_x=len(x), n_y=len(y), poi=est, low=low, high=high))
-    if archs:
-        k = len(archs)
-        est, low, high = bootstrap_ci(
-            xs + ys, lambda *s: mean_probability_of_improvement(s[:k], s[k:]),
-            reps=reps, seed=group_seed(seed, task, x_net, y_net, "all"))
-        rows.append(dict(task=task, arch="all (mean)", n_x=sum(map(len, xs)),
-                         n_y=sum(map(len, ys)), poi=est, low=low, high=high))
-    return pd.DataFrame(rows, columns=["task", "arch", "n_x", "n_y", "poi", "low", "high"])
-
-
 def parameter_bins(n_params: np.ndarray, per_decade: int = 2) -> np.ndarray:
     """Bin index of each count in ``n_params: [n]``: ``floor(per_decade * log10(n))``.
 
@@ -344,44 +311,67 @@ def parameter_bins(n_params: np.ndarray, per_decade: int = 2) -> np.ndarray:
     return np.floor(per_decade * np.log10(np.asarray(n_params, dtype=float))).astype(int)
 
 
-def improvement_matched_params(
-    runs: pd.DataFrame, task: str, x_net: str = "snn", y_net: str = "ann",
+IMPROVEMENT_COLUMNS = {
+    "topology": ["task", "arch", "n_x", "n_y", "poi", "low", "high"],
+    "params": ["task", "bin", "bin_low", "bin_high", "n_x", "n_y", "poi", "low", "high"],
+}
+"""Columns of :func:`improvement` per grouping ``by``."""
+
+
+def improvement(
+    runs: pd.DataFrame, task: str, x_net: str = "snn", y_net: str = "ann", by: str = "topology",
     per_decade: int = 2, reps: int = 2000, seed: int = 0,
 ) -> pd.DataFrame:
-    """P(x_net beats y_net) among networks of matched parameter count.
+    """P(x_net beats y_net) within each group of comparable networks, and their mean.
 
-    Runs are grouped into log-spaced parameter bins (:func:`parameter_bins`);
-    within a bin all runs of each net are pooled, whatever their depth and
-    width, and a random x run is compared with a random y run. This asks the
-    question of the paper's Fig. 5 ("by fixing the number of parameters")
-    without picking a winner per bin. One row per bin holding both nets
-    (``bin_low, bin_high`` in parameters) and a last row ``bin = "all (mean)"``:
-    the mean over bins, bootstrap stratified by bin and net.
+    ``by="topology"``: a group is one topology run by both nets (rows ``arch``,
+    by width then layers). ``by="params"``: a group is a log-spaced parameter
+    bin (:func:`parameter_bins`, ``per_decade`` bins a decade) holding both
+    nets, all runs of each net in it pooled whatever their depth and width, and
+    a random x run compared with a random y run: the question of the paper's
+    Fig. 5 ("by fixing the number of parameters") without picking a winner per
+    bin (rows ``bin`` with ``bin_low, bin_high`` in parameters).
+
+    Per group ``poi, low, high``: :func:`probability_of_improvement` and its
+    bootstrap CI over the two nets' runs, on a stream derived from the group's
+    key (:func:`group_seed`); a last row ``"all (mean)"``: the mean over groups,
+    with a bootstrap stratified by group and net. Orientation follows the task
+    (for a loss, "beats" means a lower loss). Columns: :data:`IMPROVEMENT_COLUMNS`.
     """
+    if by not in IMPROVEMENT_COLUMNS:
+        raise ValueError(f"by must be one of {', '.join(IMPROVEMENT_COLUMNS)}, not {by!r}")
     ok = scored(runs[runs["task"] == task])
-    ok = ok[np.isfinite(ok["n_params"].astype(float)) & (ok["n_params"] > 0)]
-    ok = ok.assign(_bin=parameter_bins(ok["n_params"].to_numpy(), per_decade))
-    bins = sorted(set(ok.loc[ok["net"] == x_net, "_bin"]) & set(ok.loc[ok["net"] == y_net, "_bin"]))
+    if by == "topology":
+        key = ok["arch"]
+        shape = ok.drop_duplicates("arch").set_index("arch")[["width", "layers"]]
+        order = lambda a: tuple(shape.loc[a])  # noqa: E731
+        stream, mean_stream = (lambda a: (a,)), "all"  # noqa: E731
+        describe = lambda a: {"arch": a}  # noqa: E731
+    else:
+        ok = ok[np.isfinite(ok["n_params"].astype(float)) & (ok["n_params"] > 0)]
+        key = pd.Series(parameter_bins(ok["n_params"].to_numpy(), per_decade), index=ok.index)
+        order = None
+        stream, mean_stream = (lambda b: ("bin", b)), "bins"  # noqa: E731
+        describe = lambda b: {"bin": str(b), "bin_low": 10 ** (b / per_decade),  # noqa: E731
+                              "bin_high": 10 ** ((b + 1) / per_decade)}
+    groups = sorted(set(key[ok["net"] == x_net]) & set(key[ok["net"] == y_net]), key=order)
     rows, xs, ys = [], [], []
-    for b in bins:
-        in_bin = ok[ok["_bin"] == b]
-        x, y = _scores(in_bin, task, x_net), _scores(in_bin, task, y_net)
+    for g in groups:
+        in_group = ok[key == g]
+        x, y = _scores(in_group, task, x_net), _scores(in_group, task, y_net)
         xs.append(x)
         ys.append(y)
         est, low, high = bootstrap_ci([x, y], probability_of_improvement, reps=reps,
-                                      seed=group_seed(seed, task, x_net, y_net, "bin", b))
-        rows.append(dict(task=task, bin=str(b), bin_low=10 ** (b / per_decade),
-                         bin_high=10 ** ((b + 1) / per_decade), n_x=len(x), n_y=len(y),
-                         poi=est, low=low, high=high))
-    if bins:
-        k = len(bins)
+                                      seed=group_seed(seed, task, x_net, y_net, *stream(g)))
+        rows.append(dict(task=task, **describe(g), n_x=len(x), n_y=len(y), poi=est, low=low, high=high))
+    if groups:
+        k = len(groups)
         est, low, high = bootstrap_ci(
             xs + ys, lambda *s: mean_probability_of_improvement(s[:k], s[k:]),
-            reps=reps, seed=group_seed(seed, task, x_net, y_net, "bins"))
-        rows.append(dict(task=task, bin="all (mean)", bin_low=np.nan, bin_high=np.nan,
+            reps=reps, seed=group_seed(seed, task, x_net, y_net, mean_stream))
+        rows.append(dict(task=task, **{IMPROVEMENT_COLUMNS[by][1]: "all (mean)"},
                          n_x=sum(map(len, xs)), n_y=sum(map(len, ys)), poi=est, low=low, high=high))
-    return pd.DataFrame(rows, columns=["task", "bin", "bin_low", "bin_high", "n_x", "n_y",
-                                       "poi", "low", "high"])
+    return pd.DataFrame(rows, columns=IMPROVEMENT_COLUMNS[by])
 
 
 EXPECTED_DEPTH = {"ann": "deeper"}

@@ -141,13 +141,13 @@ def test_tables_on_synthetic_ledger(tmp_path):
     pd_summ = stats.summary(runs, reps=100, seed=0)
     assert summ.equals(pd_summ)
 
-    same = stats.improvement_same_topology(runs, "cartpole", reps=100)
+    same = stats.improvement(runs, "cartpole", by="topology", reps=100)
     by_arch = same.set_index("arch")["poi"]
     # synthetic: SNN better at 1 layer, ANN at 4, tie at 2 (same scores)
     assert by_arch["[8] * 1"] == 1.0 and by_arch["[8] * 4"] == 0.0 and by_arch["[8] * 2"] == 0.5
     assert by_arch["all (mean)"] == 0.5
 
-    matched = stats.improvement_matched_params(runs, "cartpole", reps=100)
+    matched = stats.improvement(runs, "cartpole", by="params", reps=100)
     assert matched["bin"].iloc[-1] == "all (mean)"
     assert ((matched["poi"] >= 0) & (matched["poi"] <= 1)).all()
 
@@ -195,7 +195,7 @@ def test_loss_task_is_oriented(tmp_path):
     depth = stats.depth_claim_test(runs, permutations=999, by=["width"]).set_index("net")
     assert (depth["alternative"] == "shallower").all() and (depth["effect"] < 0).all()
     assert (depth["p"] < 0.01).all()
-    poi = stats.improvement_same_topology(runs, "tracking", "lsg", "sg", reps=50)
+    poi = stats.improvement(runs, "tracking", "lsg", "sg", reps=50)
     assert (poi["poi"] == 0.5).all()
 
 
