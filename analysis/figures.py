@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.ticker import MaxNLocator, NullFormatter
+from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
 from analysis.load import arch_order, higher_is_better, nets_in, scored
 from analysis.stats import quartiles
@@ -62,6 +62,44 @@ def _empty(fig: Figure, text: str) -> Figure:
     return fig
 
 
+def _figure_legend(fig: Figure) -> None:
+    """One legend for all panels (their entries, each label once: the layers,
+    then any reference line), right of them: the layer colours are the same in
+    every panel, and a legend inside a panel covers points wherever "best"
+    puts it. (Right, not below: constrained layout keeps a legend below clear
+    of the tick labels but not of ``supxlabel``.)"""
+    for legend in list(fig.legends):
+        legend.remove()
+    entries = {}
+    for ax in fig.axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            entries.setdefault(label, handle)
+    labels = sorted(entries, key=lambda label: not label.endswith(("layer", "layers")))  # stable
+    if labels:
+        fig.legend([entries[k] for k in labels], labels, loc="outside right center", fontsize=8,
+                   frameon=False)
+
+
+LOG_TICK_SUBS = {1: (1.0, 1.5, 2.0, 3.0, 5.0, 7.0), 2: (1.0, 2.0, 5.0)}
+"""Labelled ticks of a log axis per decade, by how many decades it spans
+(fewer than 1, fewer than 2; more: the decades alone). Under a decade the
+default locator labels nothing at all (no power of ten in view)."""
+
+
+def _log_ticks(axis) -> None:
+    """Major ticks of a log ``axis`` that label a span of less than two decades
+    with plain numbers (0.5, 1, 2..., 2,000), and no minor labels (matplotlib
+    labels minor ticks as 6x10^1, 7x10^1... where it finds too few majors)."""
+    low, high = sorted(axis.get_view_interval())
+    if low > 0 and np.isfinite(high / low):
+        decades = np.log10(high / low)
+        subs = next((v for k, v in LOG_TICK_SUBS.items() if decades < k), None)
+        if subs is not None:
+            axis.set_major_locator(LogLocator(base=10.0, subs=subs))
+            axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}" if v >= 1000 else f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
 def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
                 x: str, title: str) -> Figure:
     """One panel per net: per topology the median (dot) and Q1-Q3 (bar) of the
@@ -95,9 +133,11 @@ def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
             ax.set_xlim(-0.7, len(order) - 0.3)
         else:
             ax.set_xscale("log")
+            ax.autoscale_view()
+            _log_ticks(ax.xaxis)  # a grid of few sizes spans under a decade: label it
         ax.set_title(net_title(net))
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
+    _figure_legend(fig)
     axes[0].set_ylabel(score_label(task))
     fig.supxlabel("architecture [neurons per layer] * layers" if x == "arch"
                   else "parameters (weights and biases)")
@@ -136,10 +176,12 @@ def tracking_loss_vs_params(runs: pd.DataFrame, task: str = "tracking",
         if not ax.has_data():
             continue
         ax.set_yscale("log")
-        ax.yaxis.set_minor_formatter(NullFormatter())  # no crowded labels under a decade
         if zero_loss is not None and np.isfinite(zero_loss):
             ax.axhline(zero_loss, color="0.4", ls="--", lw=1, label=f"predict 0 ({zero_loss:.2f})")
-            ax.legend(fontsize=7, loc="best")
+        ax.relim()
+        ax.autoscale_view()
+        _log_ticks(ax.yaxis)  # the axes share y: the last one's limits hold for all
+    _figure_legend(fig)
     return fig
 
 
@@ -239,7 +281,7 @@ def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
     nets = [n for n in (nets or nets_in(ok)) if (ok["net"] == n).any() and (c["net"] == n).any()]
     if not nets:
         return _empty(Figure(figsize=(6, 3)), f"{task_title(task)}: no curves of scored runs")
-    fig = Figure(figsize=(5.0 * len(nets), 4.0), layout="constrained")
+    fig = Figure(figsize=(5.0 * len(nets), 4.6), layout="constrained")  # legends below the panels
     axes = fig.subplots(1, len(nets), sharey=True, squeeze=False)[0]
     for ax, net in zip(axes, nets):
         med = ok[ok["net"] == net].groupby("arch")["score"].median()
@@ -270,10 +312,14 @@ def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
         ax.grid(alpha=0.3)
         handles, labels = ax.get_legend_handles_labels()
         if task != "tracking":
-            handles += [Line2D([], [], marker="o", ls="", color="k", ms=5),
-                        Line2D([], [], marker="D", ls="", mfc="none", color="k", ms=6)]
-            labels += ["final policy's evaluation (median)", "best checkpoint's evaluation (median)"]
-        ax.legend(handles, labels, fontsize=7)
+            handles.append(Line2D([], [], marker="o", ls="", color="k", ms=5))
+            labels.append("final policy's evaluation (median)")
+            if any(line.get_marker() == "D" for line in ax.lines):
+                handles.append(Line2D([], [], marker="D", ls="", mfc="none", color="k", ms=6))
+                labels.append("best checkpoint's evaluation (median)")
+        # below the panel: inside, it covers the curves wherever it goes
+        ax.legend(handles, labels, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.17),
+                  ncol=2, frameon=False)
     axes[0].set_ylabel("training return: episodes finished in the update" if task != "tracking"
                        else metric.replace("_", " "))
     fig.suptitle(f"{task_title(task)}: learning curves, median and Q1-Q3 over seeds")

@@ -173,3 +173,90 @@ def test_fig7_log_loss_axis_with_the_predict_zero_reference(sweep):
     for ax in panels:
         refs = [ln for ln in ax.get_lines() if list(ln.get_ydata()) == [3.7, 3.7]]
         assert len(refs) == 1 and "predict 0" in refs[0].get_label()
+
+
+def _drawn(fig: Figure):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return canvas.get_renderer()
+
+
+def _texts_overlap(boxes) -> bool:
+    return any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
+
+
+def _layout_problems(fig: Figure) -> list[str]:
+    """What a reader would trip over: overlapping tick labels on an axis, a
+    legend over a panel or over a tick label, axis label or figure label."""
+    r = _drawn(fig)
+    problems = []
+    texts = [t for t in (fig._supxlabel, fig._supylabel, fig._suptitle) if t is not None]
+    legends = list(fig.legends)
+    for ax in fig.axes:
+        for name, labels in (("x", ax.get_xticklabels()), ("y", ax.get_yticklabels())):
+            boxes = [t.get_window_extent(r) for t in labels if t.get_visible() and t.get_text()]
+            if _texts_overlap(boxes):
+                problems.append(f"{ax.get_title()}: {name} tick labels overlap")
+        texts += [t for t in ax.get_xticklabels() + ax.get_yticklabels() if t.get_text()]
+        texts += [ax.xaxis.label, ax.yaxis.label]
+        if ax.get_legend() is not None:
+            legends.append(ax.get_legend())
+    for legend in legends:
+        box = legend.get_window_extent(r)
+        if any(box.overlaps(t.get_window_extent(r)) for t in texts if t.get_text()):
+            problems.append(f"legend {[t.get_text() for t in legend.get_texts()][:2]} covers a label")
+        if any(box.overlaps(ax.get_window_extent(r)) for ax in fig.axes):
+            problems.append(f"legend {[t.get_text() for t in legend.get_texts()][:2]} covers a panel")
+    return problems
+
+
+def test_figures_have_no_overlapping_labels_or_legends(sweep):
+    for fig in (figures.score_vs_architecture(sweep.runs, "cartpole"),
+                figures.score_vs_params(sweep.runs, "cartpole"),
+                figures.tracking_loss_vs_params(sweep.runs, "tracking", ("sg", "lsg"), zero_loss=3.7),
+                figures.learning_curves(sweep.curves, sweep.runs, "cartpole"),
+                figures.popsan_boxplots(sweep.runs, "ant_v4")):
+        assert _layout_problems(fig) == [], fig.texts[0].get_text() if fig.texts else fig
+
+
+def test_one_legend_for_the_layer_colours(sweep):
+    fig = figures.score_vs_params(sweep.runs, "cartpole")
+    assert all(ax.get_legend() is None for ax in fig.axes)
+    (legend,) = fig.legends
+    assert [t.get_text() for t in legend.get_texts()] == ["1 layer", "2 layers", "4 layers"]
+    fig = figures.tracking_loss_vs_params(sweep.runs, "tracking", ("sg", "lsg"), zero_loss=3.7)
+    assert [t.get_text() for t in fig.legends[0].get_texts()][-1] == "predict 0 (3.70)"
+
+
+def test_log_loss_axis_under_a_decade_is_labelled(sweep):
+    """The default log locator labels only powers of ten: a loss axis spanning
+    less than a decade had no number on it at all."""
+    fig = figures.tracking_loss_vs_params(sweep.runs, "tracking", ("sg", "lsg"))
+    _drawn(fig)
+    ax = fig.axes[0]
+    low, high = ax.get_ylim()
+    assert high / low < 10
+    shown = [(t.get_position()[1], t.get_text()) for t in ax.get_yticklabels() if t.get_text()]
+    shown = [(y, text) for y, text in shown if low <= y <= high]
+    assert len(shown) >= 2 and all(float(text) == pytest.approx(y) for y, text in shown)
+    assert not any(t.get_text() for t in ax.yaxis.get_minorticklabels())
+
+
+def test_legend_names_only_markers_drawn(sweep):
+    fig = figures.learning_curves(sweep.curves, sweep.runs, "cartpole")  # no best checkpoints here
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "final policy's evaluation (median)" in labels
+    assert "best checkpoint's evaluation (median)" not in labels
+
+
+def test_parameter_axis_under_a_decade_has_no_crowded_minor_labels(tmp_path):
+    rows = synthetic_grid("cartpole", topologies=([8], [8, 8]), updates=2)  # 57 and 129 parameters
+    fig = figures.score_vs_params(load(write_ledger(tmp_path, rows)).runs, "cartpole")
+    _drawn(fig)
+    for ax in fig.axes:
+        assert not any(t.get_text() for t in ax.xaxis.get_minorticklabels())
+        low, high = ax.get_xlim()
+        shown = [t.get_text() for t in ax.get_xticklabels() if t.get_text() and low <= t.get_position()[0] <= high]
+        assert len(shown) >= 2 and all(s.replace(",", "").isdigit() for s in shown), shown
