@@ -100,6 +100,10 @@ def _log_ticks(axis) -> None:
     axis.set_minor_formatter(NullFormatter())
 
 
+STACK_ABOVE = 30
+"""Architecture positions (summed over panels) beyond which Fig. 4's panels are stacked."""
+
+
 def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
                 x: str, title: str) -> Figure:
     """One panel per net: per topology the median (dot) and Q1-Q3 (bar) of the
@@ -110,9 +114,16 @@ def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
     if not nets:
         return _empty(Figure(figsize=(6, 3)), f"{task_title(task)}: no scored runs")
     order = arch_order(ok)
-    fig = Figure(figsize=(max(6.0, 0.3 * len(order) * len(nets)) if x == "arch" else 5.5 * len(nets),
-                          4.2), layout="constrained")
-    axes = fig.subplots(1, len(nets), sharey=True, squeeze=False)[0]
+    # Many architectures side by side make a figure too wide to read at a page's
+    # width (the paper's 31 of Table 2: 19 in): then one panel per row.
+    stacked = x == "arch" and len(order) * len(nets) > STACK_ABOVE
+    if stacked:
+        fig = Figure(figsize=(max(6.0, 0.3 * len(order)), 3.4 * len(nets)), layout="constrained")
+        axes = fig.subplots(len(nets), 1, sharey=True, squeeze=False)[:, 0]
+    else:
+        fig = Figure(figsize=(max(6.0, 0.3 * len(order) * len(nets)) if x == "arch" else 5.5 * len(nets),
+                              4.2), layout="constrained")
+        axes = fig.subplots(1, len(nets), sharey=True, squeeze=False)[0]
     for ax, net in zip(axes, nets):
         g = ok[ok["net"] == net]
         cells = []
@@ -138,7 +149,10 @@ def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
         ax.set_title(net_title(net))
         ax.grid(alpha=0.3)
     _figure_legend(fig)
-    axes[0].set_ylabel(score_label(task))
+    if stacked:
+        fig.supylabel(score_label(task))
+    else:
+        axes[0].set_ylabel(score_label(task))
     fig.supxlabel("architecture [neurons per layer] * layers" if x == "arch"
                   else "parameters (weights and biases)")
     fig.suptitle(f"{task_title(task)}: {title}")

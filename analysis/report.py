@@ -407,7 +407,7 @@ def _tables(b: _Builder, sec: _Section):
                 "(the ratio only where both are positive) with 95% bootstrap intervals "
                 f"({BOOTSTRAP_REPS} resamples), beside the paper's ratio{_ref(sec.task, 'popsan')}",
                 digits={"layers": 0, "ours_layers": 0, "baseline_layers": 0, "ours_n": 0,
-                        "baseline_n": 0, "diff": 0, "difference": 0})
+                        "baseline_n": 0, "diff_": 0, "difference": 0})
 
 
 def _statistics(b: _Builder, sec: _Section):

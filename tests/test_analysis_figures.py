@@ -260,3 +260,16 @@ def test_parameter_axis_under_a_decade_has_no_crowded_minor_labels(tmp_path):
         low, high = ax.get_xlim()
         shown = [t.get_text() for t in ax.get_xticklabels() if t.get_text() and low <= t.get_position()[0] <= high]
         assert len(shown) >= 2 and all(s.replace(",", "").isdigit() for s in shown), shown
+
+
+def test_many_architectures_stack_the_panels(tmp_path):
+    """Fig. 4 with the paper's 31 architectures side by side was 19 in wide, its
+    labels unreadable at a page's width: beyond STACK_ABOVE positions, one panel per row."""
+    topologies = [[w] * d for w in (2, 4, 8, 16, 32, 64) for d in (1, 2, 4)][:figures.STACK_ABOVE // 2 + 1]
+    fig = figures.score_vs_architecture(load(write_ledger(tmp_path, synthetic_grid(
+        "cartpole", topologies=topologies, updates=2))).runs, "cartpole")
+    ann, snn = fig.axes[:2]
+    assert (ann.get_title(), snn.get_title()) == ("ANN", "SNN")
+    assert ann.get_position().y0 > snn.get_position().y1  # ANN above SNN
+    assert fig.get_figwidth() == max(6.0, 0.3 * len(topologies))  # side by side: twice that
+    assert _layout_problems(fig) == []
