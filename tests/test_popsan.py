@@ -240,5 +240,5 @@ def test_tiny_antv4_popsan_sweep_end_to_end(tmp_path):
         ("popsan", 1, "ok"), ("popsan", 2, "ok"), ("snn", 1, "ok"), ("snn", 2, "ok")]
     assert all(math.isfinite(r[3]) for r in rows)
     report = (tmp_path / "s" / "report.md").read_text()
-    assert "median ratio of our SNN to PopSAN" in report
+    assert "our SNN against each PopSAN arm, difference and ratio of medians" in report
     assert (tmp_path / "s" / "figures" / "ant_v4_popsan_boxplots.png").exists()
