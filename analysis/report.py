@@ -391,7 +391,7 @@ def _popsan_figure(b: _Builder, sec: _Section):
              "layers, the comparison the paper's 4.4x reads as. Under each PopSAN box: the ratio of "
              "medians and their difference, 95% bootstrap intervals "
              f"({BOOTSTRAP_REPS} resamples){_ref(sec.task, 'popsan')}.")
-    if sec.task.startswith("ant"):
+    if sec.task == "ant_v4":  # Gymnasium's reward; the Isaac-style ant's is another
         b.para(SURVIVAL_NOTE)
 
 
