@@ -3,9 +3,10 @@
 :func:`write_report` reads one or several ledgers, builds the report once as a
 list of blocks (headings, paragraphs, tables, figures, code) and renders it
 twice: ``report.md`` (figures as files under ``figures/``) and a
-self-contained ``report.html`` (figures embedded as base64 PNG, no scripts,
-no external resources: it reads offline). Every figure is also saved as PNG
-and SVG under ``figures/``, every table as LaTeX under ``tables/``.
+self-contained ``report.html`` (figures embedded as base64 PNG, clips of the
+best policies as GIF, no scripts, no external resources: it reads offline;
+headings and paragraphs through Python-Markdown). Every figure is also saved
+as PNG and SVG under ``figures/``, every table as LaTeX under ``tables/``.
 
 Sections appear only for the tasks and nets present, so a cartpole-only
 sweep gets only cartpole sections, and an empty or all-failed ledger still

@@ -42,7 +42,6 @@ STRIP_FRAMES = 8
 
 MUJOCO_TASKS = ("ant", "ant_v4")
 
-
 FRAME_SECONDS = 0.1
 """Simulated time between two frames by default (the stride is rounded to whole control steps)."""
 
@@ -71,12 +70,15 @@ class Rollout:
 
 
 def load_policy(path: str | Path, which: str | None = None):
-    """(spec, agent) of a checkpoint written by runners.run.run_group, model and
-    scalers restored on the CPU as in runners.run.evaluate_checkpoint (a copy of
-    those lines, kept here so that this module stays apart from run.py while
-    that is reshaped; one of them should call the other afterwards).
-    ``which``: ``final``, ``best``, or None for the best checkpoint where the
-    run has one, else the final policy. Returns (spec, agent, which)."""
+    """The policy of a checkpoint written by runners.run.run_group: (spec, agent,
+    which), model and scalers restored on the CPU as in
+    runners.run.evaluate_checkpoint (a copy of those lines, kept here so that
+    this module stays apart from run.py while that is reshaped; one of them
+    should call the other afterwards). ``which``: ``final``, ``best``, or None
+    for the best checkpoint where the run has one, else the final policy.
+    A run made on MuJoCo Warp (``backend=warp``, float32 on a GPU) is watched
+    on the CPU backend: the same policy, physics in float64, so its episode can
+    part from the GPU evaluation's after a while."""
     from .envs.base import member_generators
     from .networks import build_model
     from .ppo import PPO
@@ -96,6 +98,9 @@ def load_policy(path: str | Path, which: str | None = None):
     if state is None:
         raise ValueError(f"{path} holds no best checkpoint (the run had none, or ppo.checkpoint_interval=0)")
     spec.device = "cpu"
+    if spec.task_options.get("backend") == "warp":
+        spec.task_options = {k: v for k, v in spec.task_options.items()
+                             if k not in ("backend", "warp_device", "nconmax", "njmax")}
     device = torch.device("cpu")
     env = make_env(spec.task, spec.seeds, 1, device, **spec.task_options)
     model = build_model(spec.net, len(spec.seeds), env.obs_dim, env.act_dim, spec.topology,
