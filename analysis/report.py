@@ -588,6 +588,7 @@ table { border-collapse: collapse; margin: 0.3em 0 1.2em; font-size: 0.85em; }
 th, td { border: 1px solid #ccc; padding: 2px 6px; } th { background: #f0f0f0; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; }
 figure { margin: 0.5em 0 1.5em; } figure img { max-width: 100%; }
+figure.clip { display: inline-block; vertical-align: top; width: 30em; margin-right: 1.5em; }
 figcaption, .caption { font-style: italic; color: #444; margin: 0.2em 0; }
 nav.toc { margin: 0.5em 0 1em; font-size: 0.9em; }
 pre { background: #f6f6f6; padding: 0.6em; overflow-x: auto; font-size: 0.8em; }
@@ -611,7 +612,8 @@ def _render_html(blocks: Sequence[Block], title: str) -> str:
                        + tables.to_html(bl.df, bl.digits))
         elif bl.kind == "figure":
             data = base64.b64encode(bl.png).decode("ascii")
-            out.append(f'<figure><img alt="{html.escape(bl.text)}" '
+            kind = ' class="clip"' if bl.ext == "gif" else ""  # clips flow side by side
+            out.append(f'<figure{kind}><img alt="{html.escape(bl.text)}" '
                        f'src="data:image/{bl.ext};base64,{data}"><figcaption>'
                        f"{html.escape(bl.text)}</figcaption></figure>")
         elif bl.kind == "code":

@@ -154,7 +154,7 @@ def popsan_comparison(runs: pd.DataFrame, task: str = "ant_v4", ours: str = "snn
                                        "baseline_n", "baseline_median", *GAP_COLUMNS])
 
 
-def popsan_table(runs: pd.DataFrame, task: str = "ant_v4", reps: int = 2000,
+def popsan_table(runs: pd.DataFrame, task: str = "ant_v4", ours: str = "snn", reps: int = 2000,
                  seed: int = 0) -> pd.DataFrame:
     """Paper Fig. 8's gaps as a table: the rows of :func:`popsan_comparison`
     beside the paper's ratio (``paper_values.yaml``: 1.8x at 2 layers, 4.4x
@@ -163,18 +163,18 @@ def popsan_table(runs: pd.DataFrame, task: str = "ant_v4", reps: int = 2000,
     topology"``), since the paper does not say which widths it paired.
     Columns: ``comparison, baseline, ours_arch, ours_median, baseline_arch,
     baseline_median`` and :data:`GAP_COLUMNS`, ``paper ratio``."""
-    best = popsan_comparison(runs, task, reps=reps, seed=seed)
+    best = popsan_comparison(runs, task, ours, reps=reps, seed=seed)
     paper = paper_values()["popsan_ratio"].get(task, {})
     best["paper ratio"] = best["comparison"].map(lambda c: paper.get(c, np.nan))
     ok = scored(runs[runs["task"] == task])
     rows = []
     for arm in baseline_arms(nets_in(ok)):
         for arch in arch_order(ok):
-            x = ok[(ok["net"] == "snn") & (ok["arch"] == arch)]["score"].to_numpy(float)
+            x = ok[(ok["net"] == ours) & (ok["arch"] == arch)]["score"].to_numpy(float)
             y = ok[(ok["net"] == arm) & (ok["arch"] == arch)]["score"].to_numpy(float)
             if not (x.size and y.size):
                 continue
-            gap = median_gap(x, y, reps=reps, seed=group_seed(seed, task, "snn", arch, arm, arch))
+            gap = median_gap(x, y, reps=reps, seed=group_seed(seed, task, ours, arch, arm, arch))
             rows.append(dict(comparison="same topology", baseline=arm, ours_arch=arch,
                              ours_median=float(np.median(x)), baseline_arch=arch,
                              baseline_median=float(np.median(y)), **gap))
