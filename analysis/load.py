@@ -123,7 +123,8 @@ def ledger_path(source: Path | str) -> Path:
     return source
 
 
-def _connect(path: Path) -> sqlite3.Connection:
+def connect(path: Path) -> sqlite3.Connection:
+    """The ledger file ``path``, opened read-only."""
     if not path.is_file():
         raise FileNotFoundError(f"no ledger at {path}")
     # Read-only, waiting out the driver's short write transactions. A WAL ledger
@@ -139,7 +140,8 @@ def _connect(path: Path) -> sqlite3.Connection:
     return con
 
 
-def _tables(con: sqlite3.Connection) -> set[str]:
+def table_names(con: sqlite3.Connection) -> set[str]:
+    """The tables a ledger holds (older ledgers lack some)."""
     return {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
 
 
@@ -153,7 +155,7 @@ def _json(text, default=None):
 
 
 def _read_table(con: sqlite3.Connection, name: str) -> pd.DataFrame:
-    if name not in _tables(con):
+    if name not in table_names(con):
         return pd.DataFrame()
     return pd.read_sql_query(f"SELECT * FROM {name}", con)
 
@@ -240,10 +242,10 @@ def load(sources: Path | str | Sequence[Path | str]) -> Sweep:
     runs, curves, jobs, attempts, meta, paths = [], [], [], [], {}, []
     for source in sources:
         path = ledger_path(source)
-        con = _connect(path)
+        con = connect(path)
         try:
             m = {k: _json(v) for k, v in con.execute("SELECT key, value FROM meta")} \
-                if "meta" in _tables(con) else {}
+                if "meta" in table_names(con) else {}
             name = str(m.get("name") or path.parent.name)
             if name in meta:
                 name = f"{name} ({path.parent})"

@@ -17,7 +17,7 @@ import warnings
 import numpy as np
 import pandas as pd
 
-from analysis.load import _connect, _tables, ledger_path
+from analysis.load import connect, ledger_path, table_names
 
 BEST = 10
 """Rows of the best-trials table."""
@@ -36,12 +36,12 @@ def read_trials(sources) -> pd.DataFrame:
     user_attrs (dict), started_at, finished_at``. Empty if no ledger has one."""
     frames = []
     for source in sources:
-        con = _connect(ledger_path(source))
+        con = connect(ledger_path(source))
         try:
-            if "trials" not in _tables(con):
+            if "trials" not in table_names(con):
                 continue
             meta = dict(con.execute("SELECT key, value FROM meta").fetchall()) \
-                if "meta" in _tables(con) else {}
+                if "meta" in table_names(con) else {}
             df = pd.read_sql_query("SELECT * FROM trials ORDER BY study, number", con)
         finally:
             con.close()
