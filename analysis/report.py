@@ -382,6 +382,14 @@ SURVIVAL_NOTE = (
     "is shown beside it.")
 
 
+PAPER_RATIO_NOTE = (
+    "The paper's ratios: 1.8x at 2 layers (its Fig. 8 left); 4.4x for \"the best SpikeGym "
+    "network which has 1 layer\" (Fig. 8 right, and the abstract), with PopSAN's depth unnamed. "
+    "It says that network beats PopSAN at 1 and at 2 layers, so 4.4x stands beside the "
+    "cross-depth row (our best 1-layer SNN against 2-layer PopSAN); it gives no number for "
+    "1 layer against 1 layer.")
+
+
 def _popsan_figure(b: _Builder, sec: _Section):
     """Paper Fig. 8 and what it shows: the boxplots and the note on the survival bonus."""
     comp = tables.popsan_comparison(sec.runs, sec.task, reps=BOOTSTRAP_REPS, seed=SEED)
@@ -409,6 +417,7 @@ def _tables(b: _Builder, sec: _Section):
                 f"({BOOTSTRAP_REPS} resamples), beside the paper's ratio{_ref(sec.task, 'popsan')}",
                 digits={"layers": 0, "ours_layers": 0, "baseline_layers": 0, "ours_n": 0,
                         "baseline_n": 0, "diff_": 0, "difference": 0})
+        b.para(PAPER_RATIO_NOTE)
 
 
 def _statistics(b: _Builder, sec: _Section):
