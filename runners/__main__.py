@@ -75,6 +75,9 @@ def evaluate(argv: list[str]) -> int:
     if "video" in opts:  # watch one seed instead of scoring all (runners/render.py)
         from .render import render_checkpoint
 
+        if "envs" in opts:
+            _fail("envs: not with video (a clip shows one seed's first evaluation episode)")
+
         try:
             shown = render_checkpoint(opts["checkpoint"], opts["video"], opts.get("which"),
                                       int(opts["seed"]) if "seed" in opts else None, int(opts.get("frames", 40)))

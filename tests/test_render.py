@@ -70,6 +70,9 @@ def test_command_writes_a_gif_and_a_strip(cartpole_checkpoint, tmp_path, capsys)
     with pytest.raises(SystemExit):
         main(["evaluate", f"checkpoint={path}", f"video={tmp_path / 'p.mp4'}"])
     assert "allowed suffixes: .gif, .png" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["evaluate", f"checkpoint={path}", f"video={tmp_path / 'p.gif'}", "envs=4"])
+    assert "envs: not with video" in capsys.readouterr().err
 
 
 def test_mujoco_frames_offscreen():
