@@ -16,10 +16,11 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.ticker import MaxNLocator, NullFormatter
+from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
 from analysis.load import arch_order, higher_is_better, nets_in, scored
-from analysis.stats import best_topology, quartiles
+from analysis.stats import quartiles
+from analysis.tables import popsan_comparison
 
 LAYER_COLOURS = {1: "tab:green", 2: "tab:blue", 4: "tab:purple"}
 """Colour per number of hidden layers, as the paper's Figs. 5-7."""
@@ -32,6 +33,9 @@ TASK_TITLES = {"cartpole": "Cartpole", "ant": "Ant", "ant_v4": "Ant-v4",
 
 
 def net_title(net: str) -> str:
+    """``"snn"`` -> ``"SNN"``; a further PopSAN arm ``"popsan_own_ppo"`` -> ``"PopSAN (own ppo)"``."""
+    if net not in NET_TITLES and net.startswith("popsan_"):
+        return f"PopSAN ({net[len('popsan_'):].replace('_', ' ')})"
     return NET_TITLES.get(net, net)
 
 
@@ -59,6 +63,48 @@ def _empty(fig: Figure, text: str) -> Figure:
     return fig
 
 
+def _figure_legend(fig: Figure) -> None:
+    """One legend for all panels (their entries, each label once: the layers,
+    then any reference line), right of them: the layer colours are the same in
+    every panel, and a legend inside a panel covers points wherever "best"
+    puts it. (Right, not below: constrained layout keeps a legend below clear
+    of the tick labels but not of ``supxlabel``.)"""
+    for legend in list(fig.legends):
+        legend.remove()
+    entries = {}
+    for ax in fig.axes:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            entries.setdefault(label, handle)
+    labels = sorted(entries, key=lambda label: not label.endswith(("layer", "layers")))  # stable
+    if labels:
+        fig.legend([entries[k] for k in labels], labels, loc="outside right center", fontsize=8,
+                   frameon=False)
+
+
+LOG_TICK_SUBS = {1: (1.0, 1.5, 2.0, 3.0, 5.0, 7.0), 2: (1.0, 2.0, 5.0)}
+"""Labelled ticks of a log axis per decade, by how many decades it spans
+(fewer than 1, fewer than 2; more: the decades alone). Under a decade the
+default locator labels nothing at all (no power of ten in view)."""
+
+
+def _log_ticks(axis) -> None:
+    """Major ticks of a log ``axis`` that label a span of less than two decades
+    with plain numbers (0.5, 1, 2..., 2,000), and no minor labels (matplotlib
+    labels minor ticks as 6x10^1, 7x10^1... where it finds too few majors)."""
+    low, high = sorted(axis.get_view_interval())
+    if low > 0 and np.isfinite(high / low):
+        decades = np.log10(high / low)
+        subs = next((v for k, v in LOG_TICK_SUBS.items() if decades < k), None)
+        if subs is not None:
+            axis.set_major_locator(LogLocator(base=10.0, subs=subs))
+            axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}" if v >= 1000 else f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
+STACK_ABOVE = 30
+"""Architecture positions (summed over panels) beyond which Fig. 4's panels are stacked."""
+
+
 def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
                 x: str, title: str) -> Figure:
     """One panel per net: per topology the median (dot) and Q1-Q3 (bar) of the
@@ -69,9 +115,16 @@ def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
     if not nets:
         return _empty(Figure(figsize=(6, 3)), f"{task_title(task)}: no scored runs")
     order = arch_order(ok)
-    fig = Figure(figsize=(max(6.0, 0.3 * len(order) * len(nets)) if x == "arch" else 5.5 * len(nets),
-                          4.2), layout="constrained")
-    axes = fig.subplots(1, len(nets), sharey=True, squeeze=False)[0]
+    # Many architectures side by side make a figure too wide to read at a page's
+    # width (the paper's 31 of Table 2: 19 in): then one panel per row.
+    stacked = x == "arch" and len(order) * len(nets) > STACK_ABOVE
+    if stacked:
+        fig = Figure(figsize=(max(6.0, 0.3 * len(order)), 3.4 * len(nets)), layout="constrained")
+        axes = fig.subplots(len(nets), 1, sharey=True, squeeze=False)[:, 0]
+    else:
+        fig = Figure(figsize=(max(6.0, 0.3 * len(order) * len(nets)) if x == "arch" else 5.5 * len(nets),
+                              4.2), layout="constrained")
+        axes = fig.subplots(1, len(nets), sharey=True, squeeze=False)[0]
     for ax, net in zip(axes, nets):
         g = ok[ok["net"] == net]
         cells = []
@@ -92,10 +145,15 @@ def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
             ax.set_xlim(-0.7, len(order) - 0.3)
         else:
             ax.set_xscale("log")
+            ax.autoscale_view()
+            _log_ticks(ax.xaxis)  # a grid of few sizes spans under a decade: label it
         ax.set_title(net_title(net))
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="best")
-    axes[0].set_ylabel(score_label(task))
+    _figure_legend(fig)
+    if stacked:
+        fig.supylabel(score_label(task))
+    else:
+        axes[0].set_ylabel(score_label(task))
     fig.supxlabel("architecture [neurons per layer] * layers" if x == "arch"
                   else "parameters (weights and biases)")
     fig.suptitle(f"{task_title(task)}: {title}")
@@ -133,72 +191,72 @@ def tracking_loss_vs_params(runs: pd.DataFrame, task: str = "tracking",
         if not ax.has_data():
             continue
         ax.set_yscale("log")
-        ax.yaxis.set_minor_formatter(NullFormatter())  # no crowded labels under a decade
         if zero_loss is not None and np.isfinite(zero_loss):
             ax.axhline(zero_loss, color="0.4", ls="--", lw=1, label=f"predict 0 ({zero_loss:.2f})")
-            ax.legend(fontsize=7, loc="best")
+        ax.relim()
+        ax.autoscale_view()
+        _log_ticks(ax.yaxis)  # the axes share y: the last one's limits hold for all
+    _figure_legend(fig)
     return fig
 
 
-def best_arch(runs: pd.DataFrame, task: str, net: str, layers: int | None = None) -> str | None:
-    """The arch of ``net`` on ``task`` (optionally of ``layers`` layers) with the
-    best median score, or None when it has no scored run; ties as
-    :func:`analysis.stats.best_topology`."""
-    return best_topology(runs, task, net, layers)
+BASELINE_COLOURS = ("tab:red", "tab:orange", "tab:pink", "tab:brown")
+"""Box colour of each PopSAN arm in Fig. 8, in arm order (ours is green, as the paper)."""
 
 
-def popsan_comparison(runs: pd.DataFrame, task: str = "ant_v4",
-                      nets: tuple[str, str] = ("snn", "popsan"),
-                      layers: Sequence[int] = (1, 2)) -> pd.DataFrame:
-    """Paper Fig. 8's numbers: per number of layers, the best-median topology
-    of each of the two nets, their medians and the ratio ours / PopSAN's.
-    Columns: ``layers, ours_arch, ours_median, popsan_arch, popsan_median, ratio``
-    (rows only where both nets have a scored run)."""
-    rows = []
-    ok = scored(runs[runs["task"] == task])
-    for n_layers in layers:
-        archs = [best_arch(ok, task, net, n_layers) for net in nets]
-        if None in archs:
-            continue
-        meds = [float(ok[(ok["net"] == net) & (ok["arch"] == a)]["score"].median())
-                for net, a in zip(nets, archs)]
-        ratio = meds[0] / meds[1] if meds[1] != 0 else np.nan
-        rows.append(dict(layers=n_layers, ours_arch=archs[0], ours_median=meds[0],
-                         popsan_arch=archs[1], popsan_median=meds[1], ratio=ratio))
-    return pd.DataFrame(rows, columns=["layers", "ours_arch", "ours_median", "popsan_arch",
-                                       "popsan_median", "ratio"])
+def _gap_label(row) -> str:
+    """Ratio and difference of one Fig. 8 comparison, with their intervals."""
+    fmt = lambda v: "inf" if np.isinf(v) else f"{v:.2f}"  # noqa: E731
+    ratio = (f"ratio {row.ratio:.2f}x [{fmt(row.ratio_low)}, {fmt(row.ratio_high)}]"
+             if np.isfinite(row.ratio) else "ratio: - (a median <= 0)")
+    return f"{ratio}\ndiff {row.difference:+.0f} [{row.diff_low:+.0f}, {row.diff_high:+.0f}]"
 
 
 def popsan_boxplots(runs: pd.DataFrame, task: str = "ant_v4",
-                    nets: tuple[str, str] = ("snn", "popsan"),
-                    layers: Sequence[int] = (1, 2)) -> Figure:
-    """Paper Fig. 8: boxplots of the seeds' returns, our SNN (green) vs PopSAN
-    (red), one panel per number of layers, the best-median topology of each net
-    at that depth, with the median ratio printed in the panel title.
+                    comparison: pd.DataFrame | None = None, ours: str = "snn") -> Figure:
+    """Paper Fig. 8: boxplots of the seeds' returns, our SNN (green) against
+    each PopSAN arm (red, then orange...), one panel per comparison of
+    ``comparison`` (:func:`analysis.tables.popsan_comparison`, computed here
+    when not given) in its order: 2 layers, 1 layer (the paper's left and
+    right), then the cross-depth panel (our best 1-layer SNN against PopSAN at
+    2 layers). Each box is the best-median topology of its net at the panel's
+    depth; under each PopSAN box its ratio of medians (where both are
+    positive) and difference, with 95% bootstrap intervals.
     Boxes: median line, Q1-Q3 box, whiskers at 1.5 IQR (matplotlib's default)."""
-    comp = popsan_comparison(runs, task, nets, layers)
+    comp = popsan_comparison(runs, task, ours) if comparison is None else comparison
     if comp.empty:
         return _empty(Figure(figsize=(6, 3)),
-                      f"{task_title(task)}: no layer count with both {' and '.join(nets)}")
+                      f"{task_title(task)}: no depth with both {net_title(ours)} and PopSAN")
     ok = scored(runs[runs["task"] == task])
-    fig = Figure(figsize=(4.0 * len(comp), 4.2), layout="constrained")
-    axes = fig.subplots(1, len(comp), sharey=True, squeeze=False)[0]
-    for ax, row in zip(axes, comp.itertuples(index=False)):
-        data = [ok[(ok["net"] == net) & (ok["arch"] == arch)]["score"].to_numpy(float)
-                for net, arch in zip(nets, (row.ours_arch, row.popsan_arch))]
-        box = ax.boxplot(data, patch_artist=True, widths=0.6,
-                         tick_labels=[f"{net_title(nets[0])}\n{row.ours_arch}",
-                                      f"{net_title(nets[1])}\n{row.popsan_arch}"])
-        for patch, colour in zip(box["boxes"], ("tab:green", "tab:red")):
+    panels = list(dict.fromkeys(comp["comparison"]))
+    arms = list(dict.fromkeys(comp["baseline"]))
+    fig = Figure(figsize=(max(6.0, len(panels) * (1.2 + 1.9 * len(arms))), 4.8), layout="constrained")
+    axes = fig.subplots(1, len(panels), sharey=True, squeeze=False)[0]
+
+    def scores(net, arch):
+        return ok[(ok["net"] == net) & (ok["arch"] == arch)]["score"].to_numpy(float)
+
+    for ax, panel in zip(axes, panels):
+        rows = comp[comp["comparison"] == panel]
+        first = rows.iloc[0]
+        data = [scores(ours, first["ours_arch"])] + [scores(r.baseline, r.baseline_arch)
+                                                      for r in rows.itertuples(index=False)]
+        labels = [f"{net_title(ours)}\n{first['ours_arch']}"] + [
+            f"{net_title(r.baseline)}\n{r.baseline_arch}\n{_gap_label(r)}" for r in rows.itertuples(index=False)]
+        box = ax.boxplot(data, patch_artist=True, widths=0.6, tick_labels=labels)
+        colours = ["tab:green"] + [BASELINE_COLOURS[arms.index(a) % len(BASELINE_COLOURS)]
+                                   for a in rows["baseline"]]
+        for patch, colour in zip(box["boxes"], colours):
             patch.set_facecolor(colour)
             patch.set_alpha(0.6)
         for line in box["medians"]:
             line.set_gid("median")
             line.set_color("black")
-        ax.set_title(f"{_layer_label(row.layers)}: median ratio {row.ratio:.2f}x")
+        ax.tick_params(axis="x", labelsize=7)
+        ax.set_title(panel)
         ax.grid(alpha=0.3, axis="y")
     axes[0].set_ylabel(score_label(task))
-    fig.suptitle(f"{task_title(task)}: {net_title(nets[0])} vs {net_title(nets[1])}")
+    fig.suptitle(f"{task_title(task)}: {net_title(ours)} vs PopSAN, best topology at each depth")
     return fig
 
 
@@ -238,7 +296,7 @@ def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
     nets = [n for n in (nets or nets_in(ok)) if (ok["net"] == n).any() and (c["net"] == n).any()]
     if not nets:
         return _empty(Figure(figsize=(6, 3)), f"{task_title(task)}: no curves of scored runs")
-    fig = Figure(figsize=(5.0 * len(nets), 4.0), layout="constrained")
+    fig = Figure(figsize=(5.0 * len(nets), 4.6), layout="constrained")  # legends below the panels
     axes = fig.subplots(1, len(nets), sharey=True, squeeze=False)[0]
     for ax, net in zip(axes, nets):
         med = ok[ok["net"] == net].groupby("arch")["score"].median()
@@ -269,10 +327,14 @@ def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
         ax.grid(alpha=0.3)
         handles, labels = ax.get_legend_handles_labels()
         if task != "tracking":
-            handles += [Line2D([], [], marker="o", ls="", color="k", ms=5),
-                        Line2D([], [], marker="D", ls="", mfc="none", color="k", ms=6)]
-            labels += ["final policy's evaluation (median)", "best checkpoint's evaluation (median)"]
-        ax.legend(handles, labels, fontsize=7)
+            handles.append(Line2D([], [], marker="o", ls="", color="k", ms=5))
+            labels.append("final policy's evaluation (median)")
+            if any(line.get_marker() == "D" for line in ax.lines):
+                handles.append(Line2D([], [], marker="D", ls="", mfc="none", color="k", ms=6))
+                labels.append("best checkpoint's evaluation (median)")
+        # below the panel: inside, it covers the curves wherever it goes
+        ax.legend(handles, labels, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.17),
+                  ncol=2, frameon=False)
     axes[0].set_ylabel("training return: episodes finished in the update" if task != "tracking"
                        else metric.replace("_", " "))
     fig.suptitle(f"{task_title(task)}: learning curves, median and Q1-Q3 over seeds")

@@ -3,9 +3,10 @@
 :func:`write_report` reads one or several ledgers, builds the report once as a
 list of blocks (headings, paragraphs, tables, figures, code) and renders it
 twice: ``report.md`` (figures as files under ``figures/``) and a
-self-contained ``report.html`` (figures embedded as base64 PNG, no scripts,
-no external resources: it reads offline). Every figure is also saved as PNG
-and SVG under ``figures/``, every table as LaTeX under ``tables/``.
+self-contained ``report.html`` (figures embedded as base64 PNG, clips of the
+best policies as GIF, no scripts, no external resources: it reads offline;
+headings and paragraphs through Python-Markdown). Every figure is also saved
+as PNG and SVG under ``figures/``, every table as LaTeX under ``tables/``.
 
 Sections appear only for the tasks and nets present, so a cartpole-only
 sweep gets only cartpole sections, and an empty or all-failed ledger still
@@ -16,6 +17,7 @@ from __future__ import annotations
 import base64
 import dataclasses
 import datetime as dt
+import functools
 import html
 import io
 import tempfile
@@ -27,11 +29,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import markdown
 import matplotlib
 import pandas as pd
 from matplotlib.figure import Figure
 
-from analysis import claims, figures, search, stats, tables
+from analysis import claims, figures, policies, search, stats, tables
 from analysis.load import (FINISHED_STATUSES, Sweep, complete_seed_rounds, first_rounds, load, nets_in, scored, tasks_in,
                            with_evaluation)
 
@@ -59,6 +62,8 @@ class Block:
     digits: dict[str, int] | int = 2
     name: str = ""
     png: bytes = b""
+    ext: str = "png"
+    """A figure's image format: ``png`` (with an SVG beside it) or ``gif`` (a clip)."""
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
@@ -102,7 +107,7 @@ class _Builder:
     def remove_stale(self):
         """Delete figures and tables an earlier report left that this one did
         not write (e.g. of a task since dropped), so the folder matches the report."""
-        for sub, suffixes in (("figures", {".png", ".svg"}), ("tables", {".tex"})):
+        for sub, suffixes in (("figures", {".png", ".svg", ".gif"}), ("tables", {".tex"})):
             for path in (self.out_dir / sub).iterdir():
                 if path.suffix in suffixes and path not in self.written:
                     path.unlink()
@@ -134,6 +139,22 @@ class _Builder:
                 _write_atomic(path, buf.getvalue())
         self.written |= {png_path, png_path.with_suffix(".svg")}
         self.blocks.append(Block("figure", caption, name=name, png=png_path.read_bytes()))
+
+
+    def clip(self, name: str, make, caption) -> str:
+        """An animated GIF figure: ``make(path)`` writes it and returns (an error
+        or "", what it made), ``caption(what it made)`` says what it shows.
+        Written beside and renamed, as every file here. Returns the error."""
+        path = self.out_dir / "figures" / f"{_slug(name)}.gif"
+        tmp = path.with_name(f".{path.stem}.partial.gif")
+        error, info = make(tmp)
+        if error:
+            tmp.unlink(missing_ok=True)
+            return error
+        os.replace(tmp, path)
+        self.written.add(path)
+        self.blocks.append(Block("figure", caption(info), name=path.stem, png=path.read_bytes(), ext="gif"))
+        return ""
 
 
 # ---------------------------------------------------------------------------
@@ -243,6 +264,21 @@ def has_best_evaluation(sweep: Sweep, task: str) -> bool:
     return task != "tracking" and bool(runs["eval_return_best"].notna().any())
 
 
+@dataclass
+class _Section:
+    """What the parts of one task section share: its runs (scored by the
+    section's evaluation), their scored subset and nets, the caption title
+    and the file-name key."""
+
+    task: str
+    evaluation: str
+    runs: pd.DataFrame
+    ok: pd.DataFrame
+    nets: list[str]
+    title: str
+    key: str
+
+
 def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final", series: str | None = None):
     """The figures, tables and statistics of one task, judging each run by the
     ``evaluation`` of its final policy or of its best checkpoint."""
@@ -260,28 +296,42 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
     if ok.empty:
         b.para(f"No scored run of {title} yet.")
         return
-    nets = nets_in(ok)
-    if task == "tracking":
-        score = "validation loss (eval_loss, lower is better)"
-    elif evaluation == "final":
-        score = ("evaluation return of the final policy (eval_return, higher is better); the section "
-                 "after this one judges each run by its best checkpoint instead")
-    else:
-        score = ("evaluation return of each run's best checkpoint (eval_return_best): the policy "
-                 "skrl keeps as best_agent.pt, scored every ppo.checkpoint_interval steps by the "
-                 "mean training return (runners.ppo.BestCheckpoint), evaluated on the same "
-                 "environments as the final policy")
-    b.para(f"Score: {score}. Networks: {', '.join(figures.net_title(n) for n in nets)}. "
-           f"{len(ok)} scored runs.")
+    sec = _Section(task, evaluation, runs, ok, nets_in(ok), title, key)
+    b.para(f"Score: {_score_description(task, evaluation)}. Networks: "
+           f"{', '.join(figures.net_title(n) for n in sec.nets)}. {len(ok)} scored runs.")
+    _figures(b, sec, sweep.curves)
+    if evaluation == "final" and task in policies.RL_TASKS:
+        _policies(b, sweep, sec)
+    _tables(b, sec)
+    _statistics(b, sec)
 
+
+def _score_description(task: str, evaluation: str) -> str:
+    if task == "tracking":
+        return "validation loss (eval_loss, lower is better)"
+    if evaluation == "final":
+        return ("evaluation return of the final policy (eval_return, higher is better); the section "
+                "after this one judges each run by its best checkpoint instead")
+    return ("evaluation return of each run's best checkpoint (eval_return_best): the policy "
+            "skrl keeps as best_agent.pt, scored every ppo.checkpoint_interval steps by the "
+            "mean training return (runners.ppo.BestCheckpoint), evaluated on the same "
+            "environments as the final policy")
+
+
+def _has_popsan(sec: _Section) -> bool:
+    return "snn" in sec.nets and bool(tables.baseline_arms(sec.nets))
+
+
+def _figures(b: _Builder, sec: _Section, curves: pd.DataFrame):
+    task, runs, key, title = sec.task, sec.runs, sec.key, sec.title
     b.heading("Figures", 3)
     b.figure(figures.score_vs_architecture(runs, task), f"{key}_score_vs_architecture",
              f"{title}: median (dot) and Q1-Q3 (bar) over seeds per architecture"
              f"{_ref(task, 'arch')}.")
     if task == "tracking":
-        zero = [m.get("zero_prediction_loss") for m in ok["metrics"] if isinstance(m, dict)]
+        zero = [m.get("zero_prediction_loss") for m in sec.ok["metrics"] if isinstance(m, dict)]
         zero = next((float(z) for z in zero if isinstance(z, (int, float))), None)
-        b.figure(figures.tracking_loss_vs_params(runs, task, nets, zero),
+        b.figure(figures.tracking_loss_vs_params(runs, task, sec.nets, zero),
                  f"{key}_loss_vs_params",
                  f"{title}: validation loss against parameters, one panel per arm"
                  f"{_ref(task, 'params')}.")
@@ -289,30 +339,96 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
         b.figure(figures.score_vs_params(runs, task), f"{key}_score_vs_params",
                  f"{title}: score against parameters, colour = layers "
                  f"(1 green, 2 blue, 4 purple){_ref(task, 'params')}.")
-    if {"snn", "popsan"} <= set(nets):
-        b.figure(figures.popsan_boxplots(runs, task), f"{key}_popsan_boxplots",
-                 f"{title}: our SNN vs PopSAN, best topology at each depth"
-                 f"{_ref(task, 'popsan')}.")
-    if evaluation == "final":
-        b.figure(figures.learning_curves(sweep.curves, runs, task), f"{key}_learning_curves",
+    if _has_popsan(sec):
+        _popsan_figure(b, sec)
+    if sec.evaluation == "final":
+        b.figure(figures.learning_curves(curves, runs, task), f"{key}_learning_curves",
                  f"{title}: learning curves of the best 3 topologies per net, "
                  "median and Q1-Q3 over seeds.")
 
+
+def _policies(b: _Builder, sweep: Sweep, sec: _Section):
+    """Per net, a clip of the best run's policy (analysis/policies.py), or one
+    line on how to get them where the sweep kept no checkpoints."""
+    b.heading("Policies", 3)
+    if not policies.has_checkpoints(sweep):
+        b.para(policies.HOW_TO_GET_THEM)
+        return
+    for _, run in policies.best_runs(sweep.runs, sec.task).iterrows():
+        seed, which = int(run["seed"]), run["which"]
+        what = (f"{figures.net_title(run['net'])}, seed {seed} of {run['arch']} (its best topology), "
+                f"{'best checkpoint' if which == 'best' else 'final policy'}, evaluation return "
+                f"{run['score']:.1f}")
+        path = policies.checkpoint_path(sweep, run)
+        if not path.is_file():
+            b.para(f"{what}: no checkpoint at `{path}`.")
+            continue
+        error = b.clip(f"{sec.key}_{run['net']}_policy",
+                       lambda out, path=path, seed=seed, which=which: policies.render(path, out, which, seed),
+                       lambda shown, what=what: (
+                           f"{sec.title}: {what}; the first {shown.get('seconds', '?')} s of its first "
+                           "evaluation episode, at simulated speed"
+                           + (" (the episode ended there)" if shown.get("episode_done") else "") + "."))
+        if error:
+            b.para(f"{what}: no clip ({error}).")
+
+
+SURVIVAL_NOTE = (
+    "Returns include a survival bonus: Ant-v4 pays +1 for every step the ant stays healthy "
+    "(Gymnasium's healthy_reward, up to 1000 per episode) on top of forward velocity minus "
+    "control cost, so a policy that only stands still scores up to about 1000. A ratio of "
+    "returns therefore shifts with the bonus (adding the same constant to both medians pulls "
+    "it toward 1), and is shown only where both medians are positive; the difference of "
+    "medians, in return units, does not change when both policies survive equally long, and "
+    "is shown beside it.")
+
+
+PAPER_RATIO_NOTE = (
+    "The paper's ratios: 1.8x at 2 layers (its Fig. 8 left); 4.4x for \"the best SpikeGym "
+    "network which has 1 layer\" (Fig. 8 right, and the abstract), with PopSAN's depth unnamed. "
+    "It says that network beats PopSAN at 1 and at 2 layers, so 4.4x stands beside the "
+    "cross-depth row (our best 1-layer SNN against 2-layer PopSAN); it gives no number for "
+    "1 layer against 1 layer.")
+
+
+def _popsan_figure(b: _Builder, sec: _Section):
+    """Paper Fig. 8 and what it shows: the boxplots and the note on the survival bonus."""
+    comp = tables.popsan_comparison(sec.runs, sec.task, reps=BOOTSTRAP_REPS, seed=SEED)
+    arms = ", ".join(figures.net_title(a) for a in dict.fromkeys(comp["baseline"])) or "PopSAN"
+    b.figure(figures.popsan_boxplots(sec.runs, sec.task, comp), f"{sec.key}_popsan_boxplots",
+             f"{sec.title}: our SNN vs {arms}, best topology at each depth; panels in the paper's "
+             "order (2 layers left, 1 layer right), then our best 1-layer SNN against PopSAN at 2 "
+             "layers, the comparison the paper's 4.4x reads as. Under each PopSAN box: the ratio of "
+             "medians and their difference, 95% bootstrap intervals "
+             f"({BOOTSTRAP_REPS} resamples){_ref(sec.task, 'popsan')}.")
+    if sec.task == "ant_v4":  # Gymnasium's reward; the Isaac-style ant's is another
+        b.para(SURVIVAL_NOTE)
+
+
+def _tables(b: _Builder, sec: _Section):
     b.heading("Tables", 3)
-    best = tables.best_table(runs)
-    b.table(best.drop(columns=["task"]), f"{key}_best", f"{title}: best topology per net by "
-            f"median{_ref(task, 'best')}", digits={"n": 0, "layers": 0})
-    learned = tables.learned_surrogate_table(runs, task) if task == "tracking" else pd.DataFrame()
+    best = tables.best_table(sec.runs)
+    b.table(best.drop(columns=["task"]), f"{sec.key}_best", f"{sec.title}: best topology per net by "
+            f"median{_ref(sec.task, 'best')}", digits={"n": 0, "layers": 0})
+    learned = tables.learned_surrogate_table(sec.runs, sec.task) if sec.task == "tracking" else pd.DataFrame()
     if not learned.empty:
-        b.table(learned, f"{key}_learned_surrogate",
-                f"{title}: learned decay beta and surrogate width per layer, median over seeds "
+        b.table(learned, f"{sec.key}_learned_surrogate",
+                f"{sec.title}: learned decay beta and surrogate width per layer, median over seeds "
                 "(started at snn.decay and 2 v_thr sqrt(1 + beta^2); the last decay is the readout's)",
                 digits={"n": 0})
-    if {"snn", "popsan"} <= set(nets):
-        b.table(tables.popsan_table(runs, task), f"{key}_popsan_ratio",
-                f"{title}: median ratio of our SNN to PopSAN{_ref(task, 'popsan')}",
-                digits={"layers": 0})
+    if _has_popsan(sec):
+        b.table(tables.popsan_table(sec.runs, sec.task, reps=BOOTSTRAP_REPS, seed=SEED),
+                f"{sec.key}_popsan_ratio",
+                f"{sec.title}: our SNN against each PopSAN arm, difference and ratio of medians "
+                "(the ratio only where both are positive) with 95% bootstrap intervals "
+                f"({BOOTSTRAP_REPS} resamples), beside the paper's ratio{_ref(sec.task, 'popsan')}",
+                digits={"layers": 0, "ours_layers": 0, "baseline_layers": 0, "ours_n": 0,
+                        "baseline_n": 0, "diff_": 0, "difference": 0})
+        b.para(PAPER_RATIO_NOTE)
 
+
+def _statistics(b: _Builder, sec: _Section):
+    task, runs, key, title, nets = sec.task, sec.runs, sec.key, sec.title, sec.nets
     b.heading("Statistics", 3)
     summ = stats.summary(runs, reps=BOOTSTRAP_REPS, seed=SEED)
     b.table(summ.drop(columns=["task"]), f"{key}_summary",
@@ -320,46 +436,58 @@ def _task_section(b: _Builder, sweep: Sweep, task: str, evaluation: str = "final
             f"({BOOTSTRAP_REPS} resamples, seed {SEED})",
             digits={"layers": 0, "width": 0, "n_params": 0, "n": 0, "diverged": 0})
     for x, y in COMPARISONS:
-        if not {x, y} <= set(nets):
-            continue
-        xt, yt = figures.net_title(x), figures.net_title(y)
-        same = stats.improvement_same_topology(runs, task, x, y, BOOTSTRAP_REPS, SEED)
-        if not same.empty:
-            b.table(same.drop(columns=["task"]), f"{key}_poi_{x}_{y}_topology",
-                    f"{title}: P({xt} beats {yt}) at the same topology, 95% bootstrap CI",
-                    digits={"n_": 0})
-        matched = stats.improvement_matched_params(runs, task, x, y, reps=BOOTSTRAP_REPS,
-                                                   seed=SEED)
-        if not matched.empty:
-            b.table(matched.drop(columns=["task"]), f"{key}_poi_{x}_{y}_params",
-                    f"{title}: P({xt} beats {yt}) at matched parameter count "
-                    "(half-decade bins, all runs of a bin pooled), 95% bootstrap CI",
-                    digits={"n_": 0, "bin_": 0})
+        if {x, y} <= set(nets):
+            _improvement_tables(b, sec, x, y)
     if task == "cartpole":
         table = claims.claims_table(runs, reps=BOOTSTRAP_REPS)
         if not table.empty:
             b.table(table, f"{key}_claims", f"{title}: the paper's claims, each as a statistic with its "
                     f"95% stratified-bootstrap interval ({BOOTSTRAP_REPS} resamples) or test, and a "
                     "verdict (analysis/claims.py)")
-    depth = stats.depth_claim_test(runs, permutations=PERMUTATIONS, seed=SEED)
-    if not depth.empty:
-        claim = "'SNNs do best with 1 layer, ANNs with more'" if "ann" in nets \
-            else "'spiking networks do best with 1 layer'"
-        b.table(depth.drop(columns=["task"]), f"{key}_depth_test",
-                f"{title}: test of {claim}",
-                digits={"strata": 0, "p": 4})
-        b.para("Depth test: per net, effect = mean over strata of median(2 and 4 layers) - "
-               "median(1 layer), in better-is-positive units, with strata of equal width "
-               "(`width`: deeper nets also have more parameters) or of matched parameter count "
-               "(`params`, half-decade bins: the 1-layer nets are wider; the paper's Fig. 5 "
-               "reading). p: one-sided permutation test "
-               f"({PERMUTATIONS} permutations, seed {SEED}) that shuffles the 1-layer / "
-               "deeper labels within each stratum, against the direction the paper claims for "
-               f"that net; its floor is 1/{PERMUTATIONS + 1}. The `claim` row is the "
-               "intersection-union test of both directions (p = the larger p). Shuffling labels "
-               "assumes that 1-layer and deeper runs are exchangeable, not only equally good: where "
-               "one side spreads more (ANNs vs SNNs here) it rejects too often, so the claim table "
-               "above, whose verdicts rest on a bootstrap of medians within each cell, is the one to read.")
+    _depth_test(b, sec)
+
+
+def _improvement_tables(b: _Builder, sec: _Section, x: str, y: str):
+    task, key, title = sec.task, sec.key, sec.title
+    xt, yt = figures.net_title(x), figures.net_title(y)
+    same = stats.improvement(sec.runs, task, x, y, by="topology", reps=BOOTSTRAP_REPS, seed=SEED)
+    if not same.empty:
+        b.table(same.drop(columns=["task"]), f"{key}_poi_{x}_{y}_topology",
+                f"{title}: P({xt} beats {yt}) at the same topology, 95% bootstrap CI",
+                digits={"n_": 0})
+    matched = stats.improvement(sec.runs, task, x, y, by="params", reps=BOOTSTRAP_REPS, seed=SEED)
+    if not matched.empty:
+        b.table(matched.drop(columns=["task"]), f"{key}_poi_{x}_{y}_params",
+                f"{title}: P({xt} beats {yt}) at matched parameter count "
+                "(half-decade bins, all runs of a bin pooled), 95% bootstrap CI",
+                digits={"n_": 0, "bin_": 0})
+
+
+DEPTH_TEST_NOTE = (
+    "Depth test: per net, effect = mean over strata of median(2 and 4 layers) - "
+    "median(1 layer), in better-is-positive units, with strata of equal width "
+    "(`width`: deeper nets also have more parameters) or of matched parameter count "
+    "(`params`, half-decade bins: the 1-layer nets are wider; the paper's Fig. 5 "
+    "reading). p: one-sided permutation test "
+    "({permutations} permutations, seed {seed}) that shuffles the 1-layer / "
+    "deeper labels within each stratum, against the direction the paper claims for "
+    "that net; its floor is 1/{floor}. The `claim` row is the "
+    "intersection-union test of both directions (p = the larger p). Shuffling labels "
+    "assumes that 1-layer and deeper runs are exchangeable, not only equally good: where "
+    "one side spreads more (ANNs vs SNNs here) it rejects too often, so the claim table "
+    "above, whose verdicts rest on a bootstrap of medians within each cell, is the one to read.")
+
+
+def _depth_test(b: _Builder, sec: _Section):
+    depth = stats.depth_claim_test(sec.runs, permutations=PERMUTATIONS, seed=SEED)
+    if depth.empty:
+        return
+    claim = "'SNNs do best with 1 layer, ANNs with more'" if "ann" in sec.nets \
+        else "'spiking networks do best with 1 layer'"
+    b.table(depth.drop(columns=["task"]), f"{sec.key}_depth_test",
+            f"{sec.title}: test of {claim}",
+            digits={"strata": 0, "p": 4})
+    b.para(DEPTH_TEST_NOTE.format(permutations=PERMUTATIONS, seed=SEED, floor=PERMUTATIONS + 1))
 
 
 def _runtime(b: _Builder, sweep: Sweep):
@@ -423,10 +551,28 @@ def _methods(b: _Builder):
 # Rendering
 
 
-def _inline_md_to_html(text: str) -> str:
-    text = html.escape(text)
-    text = re.sub(r"\*\*(.+?)\*\*", r"<strong>\1</strong>", text)
-    return re.sub(r"`(.+?)`", r"<code>\1</code>", text)
+@functools.cache
+def _markdown() -> markdown.Markdown:
+    """Python-Markdown for the report's headings and paragraphs (the same text
+    report.md holds). Raw HTML and entities are text here, never markup: the
+    paragraphs quote ledger values (names, paths, reasons), so they are
+    escaped as any other text (Python-Markdown has no safe mode; removing
+    these three processors is its documented way)."""
+    md = markdown.Markdown(output_format="html")
+    md.preprocessors.deregister("html_block")
+    md.inlinePatterns.deregister("html")
+    md.inlinePatterns.deregister("entity")
+    return md
+
+
+def _md_to_html(text: str, inline: bool = False) -> str:
+    """``text`` (Markdown) as HTML; ``inline``: without the paragraph around it (a heading's)."""
+    md = _markdown()
+    md.reset()
+    out = md.convert(text)
+    if inline and out.startswith("<p>") and out.endswith("</p>"):
+        out = out[3:-4]
+    return out
 
 
 def _render_md(blocks: Sequence[Block]) -> str:
@@ -440,8 +586,8 @@ def _render_md(blocks: Sequence[Block]) -> str:
             out.append(f"*{bl.text}* (LaTeX: `tables/{bl.name}.tex`)\n\n"
                        + tables.to_markdown(bl.df, bl.digits))
         elif bl.kind == "figure":
-            out.append(f"![{bl.text}](figures/{bl.name}.png)\n\n*{bl.text}* "
-                       f"([SVG](figures/{bl.name}.svg))\n")
+            out.append(f"![{bl.text}](figures/{bl.name}.{bl.ext})\n\n*{bl.text}*"
+                       + (f" ([SVG](figures/{bl.name}.svg))" if bl.ext == "png" else "") + "\n")
         elif bl.kind == "code":
             out.append("```\n" + bl.text + "\n```\n")
         elif bl.kind == "details":
@@ -458,6 +604,7 @@ table { border-collapse: collapse; margin: 0.3em 0 1.2em; font-size: 0.85em; }
 th, td { border: 1px solid #ccc; padding: 2px 6px; } th { background: #f0f0f0; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; }
 figure { margin: 0.5em 0 1.5em; } figure img { max-width: 100%; }
+figure.clip { display: inline-block; vertical-align: top; width: 30em; margin-right: 1.5em; }
 figcaption, .caption { font-style: italic; color: #444; margin: 0.2em 0; }
 nav.toc { margin: 0.5em 0 1em; font-size: 0.9em; }
 pre { background: #f6f6f6; padding: 0.6em; overflow-x: auto; font-size: 0.8em; }
@@ -470,19 +617,20 @@ def _render_html(blocks: Sequence[Block], title: str) -> str:
            if bl.kind == "heading" and bl.level == 2]
     for i, bl in enumerate(blocks):
         if bl.kind == "heading":
-            out.append(f'<h{bl.level} id="s{i}">{_inline_md_to_html(bl.text)}</h{bl.level}>')
+            out.append(f'<h{bl.level} id="s{i}">{_md_to_html(bl.text, inline=True)}</h{bl.level}>')
             if bl.level == 1 and toc:
                 out.append('<nav class="toc">Contents: ' + " | ".join(
-                    f'<a href="#{a}">{_inline_md_to_html(t)}</a>' for a, t in toc) + "</nav>")
+                    f'<a href="#{a}">{_md_to_html(t, inline=True)}</a>' for a, t in toc) + "</nav>")
         elif bl.kind == "para":
-            out.append(f"<p>{_inline_md_to_html(bl.text)}</p>")
+            out.append(_md_to_html(bl.text))
         elif bl.kind == "table":
             out.append(f'<p class="caption">{html.escape(bl.text)}</p>'
                        + tables.to_html(bl.df, bl.digits))
         elif bl.kind == "figure":
             data = base64.b64encode(bl.png).decode("ascii")
-            out.append(f'<figure><img alt="{html.escape(bl.text)}" '
-                       f'src="data:image/png;base64,{data}"><figcaption>'
+            kind = ' class="clip"' if bl.ext == "gif" else ""  # clips flow side by side
+            out.append(f'<figure{kind}><img alt="{html.escape(bl.text)}" '
+                       f'src="data:image/{bl.ext};base64,{data}"><figcaption>'
                        f"{html.escape(bl.text)}</figcaption></figure>")
         elif bl.kind == "code":
             out.append(f"<pre>{html.escape(bl.text)}</pre>")

@@ -8,7 +8,7 @@ time (the deterministic policy stepping all 512 evaluation envs for a full
 costs the same: fixed batch) and with ``--eval-steps E`` < 500 the evaluation
 likewise; the script says which it used. ``--stack K`` also times K seeds
 stacked in one job (per-seed cost = job cost / K). Every run is evaluated
-twice (the final policy and skrl's best checkpoint, runners/run.py), so the
+twice (the final policy and skrl's best checkpoint, runners/rl.py), so the
 evaluation column counts two evaluations.
 
 The peer, timed in the same run for every SNN cell: the same runs with

@@ -87,26 +87,41 @@ def train(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -
         eval_return_best=[best_returns[m] if has_best[m] else None for m in range(k)])
 
 
+def read_checkpoint(path: str, which: str | None = "final") -> tuple[RunSpec, dict, str]:
+    """(spec, state, which) of a checkpoint written by :func:`train`:
+    ``which`` final | best, or None for the best where the run kept one, else
+    the final policy; ``state`` holds the model's and the scalers' state dicts."""
+    if which not in ("final", "best", None):
+        raise ValueError(f"which: '{which}'; allowed: final, best")
+    saved = torch.load(path, map_location="cpu", weights_only=False)
+    spec = RunSpec.from_dict(saved["spec"])
+    if which is None:
+        which = "best" if saved.get("best") is not None else "final"
+    state = saved if which == "final" else saved.get("best")
+    if state is None:
+        raise ValueError(f"{path} holds no best checkpoint (the run had none, or ppo.checkpoint_interval=0)")
+    return spec, state, which
+
+
+def restore_agent(spec: RunSpec, state: dict, device: torch.device) -> PPO:
+    """The agent of ``spec`` on ``device`` with a checkpoint's model and scalers."""
+    env = make_env(spec.task, spec.seeds, 1, device, **spec.task_options)
+    agent = build_agent(spec, env.obs_dim, env.act_dim, device)
+    agent.load_state_dicts({part: state[part] for part in ("model", "obs_scaler", "value_scaler")})
+    return agent
+
+
 def evaluate_checkpoint(path: str, which: str = "final", eval_envs: int = 0) -> list[float]:
     """Re-evaluate a checkpoint written by :func:`train` (``spec.checkpoint``):
     model and scalers restored, the same evaluation as the run's. Returns the
     mean evaluation return per seed; with the run's own env count it equals the
     recorded ``eval_return`` (``which="best"``: ``eval_return_best``) exactly.
     ``eval_envs`` > 0 evaluates on that many environments instead."""
-    if which not in ("final", "best"):
-        raise ValueError(f"which: '{which}'; allowed: final, best")
-    saved = torch.load(path, map_location="cpu", weights_only=False)
-    spec = RunSpec.from_dict(saved["spec"])
-    state = saved if which == "final" else saved.get("best")
-    if state is None:
-        raise ValueError(f"{path} holds no best checkpoint (the run had none, or ppo.checkpoint_interval=0)")
+    spec, state, _ = read_checkpoint(path, which)
     if eval_envs > 0:
         spec.ppo.eval_envs = eval_envs
     device = torch.device(spec.device)
-    env = make_env(spec.task, spec.seeds, 1, device, **spec.task_options)
-    agent = build_agent(spec, env.obs_dim, env.act_dim, device)
-    agent.load_state_dicts({part: state[part] for part in ("model", "obs_scaler", "value_scaler")})
-    return evaluate(agent, spec, device)
+    return evaluate(restore_agent(spec, state, device), spec, device)
 
 
 def evaluate(agent: PPO, spec: RunSpec, device: torch.device) -> list[float]:

@@ -90,7 +90,9 @@ def test_report_contents(full_report):
     assert md.count("| cartpole/ann/[8, 8] |") == 2  # its two failed attempts
     assert "0123456789abcdef" in md and "python -m sweep +experiment=synthetic" in md
     assert "495.19" in md and "489.22" in md  # Table 3's paper column
-    assert "| 1 | best at depth | [512] * 1 |" in md and "4.40 |" in md and "1.80 |" in md  # Fig. 8 ratios
+    assert "| 2 layers | popsan | [512] * 2 |" in md and "4.40 |" in md and "1.80 |" in md  # Fig. 8
+    assert "| cross-depth: 1 vs 2 layers | popsan | [512] * 1 | 652.50 | [512] * 2 |" in md
+    assert "survival bonus" in md and "difference of medians" in md
     assert "47.84" in md  # Table 2 Total row, paper column
 
 
@@ -106,6 +108,21 @@ def test_html_self_contained(full_report):
     assert not re.search(r'(src|href)="(https?:)?//', text)
     assert "&lt;b&gt;" in text  # tracebacks are escaped
     assert "<table>" in text and "Provenance" in text
+
+
+def test_html_paragraphs_are_markdown_and_ledger_text_stays_text(full_report, tmp_path):
+    """Headings and paragraphs go through Python-Markdown (what report.md says, as
+    HTML); raw HTML in ledger values is shown, not interpreted."""
+    _, html_path = full_report
+    text = html_path.read_text()
+    assert "<strong>2 runs still missing</strong>" in text and "<code>python -m analysis</code>" in text
+    assert "**" not in text.split("<body>", 1)[1].split("<pre>", 1)[0]
+    write_ledger(tmp_path, synthetic_grid("cartpole", topologies=([8],), updates=2),
+                 meta={"name": "<img src=x onerror=alert(1)> & `co<de>`", "device": "<b>cpu</b>"})
+    text = report.write_report(tmp_path).read_text()
+    assert "<img src=x" not in text and "<b>cpu" not in text
+    assert "&lt;img src=x onerror=alert(1)&gt; &amp;" in text and "<code>co&lt;de&gt;</code>" in text
+    assert "&lt;b&gt;cpu&lt;/b&gt;" in text
 
 
 def test_report_is_deterministic(tmp_path):

@@ -24,7 +24,8 @@ ROOT = Path(__file__).resolve().parents[1]
 def test_stream_salts_are_the_recorded_ones():
     """Every recorded result depends on these values: a new stream gets a new one."""
     assert {s.name: int(s) for s in Stream} == {"CARTPOLE": 1, "INIT": 2, "ACTIONS": 3, "BATCH_ORDER": 4,
-                                                "TRAIN_DATA": 5, "VAL_DATA": 6, "ANT_V4": 41, "ANT": 43}
+                                                "TRAIN_DATA": 5, "VAL_DATA": 6, "SHUFFLE": 7, "ANT_V4": 41,
+                                                "ANT": 43}
     assert EVAL_SEED_OFFSET == 10_000
     g, = member_generators([7], "cpu", Stream.INIT)
     ref = torch.Generator().manual_seed(7 * 1_000_003 + 2)
