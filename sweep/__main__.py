@@ -1,5 +1,9 @@
 """``python -m sweep +experiment=NAME [key=value ...]``: run, resume or plan a sweep.
 
+parse the command line -> compose and validate the config (sweep/config.py)
+-> the grid (sweep/grid.py) or, with ``search.enabled``, the Optuna search
+(sweep/search.py).
+
 Overrides use Hydra's syntax (``task=ant``, ``seeds=5``,
 ``grid.topologies='[[64],[64,64]]'``, ``executor=ray``, ``dry_run=true``);
 ``--help`` lists the experiments and every config group's options from
@@ -177,9 +181,11 @@ def main(argv: list[str] | None = None) -> int:
                 tree = node
             print(OmegaConf.to_yaml(tree) if OmegaConf.is_config(tree) else tree)
             return 0
-        from sweep.driver import run
-
-        return run(cfg, command)
+        if cfg.search.enabled:  # an Optuna study instead of the grid, through the same session and loop
+            from sweep import search as mode
+        else:
+            from sweep import grid as mode
+        return mode.run(cfg, command)
     except ConfigError as e:
         print(f"sweep: {e}", file=sys.stderr)
         return 2

@@ -52,6 +52,8 @@ EXECUTORS = ("local", "ray", "slurm")
 SAMPLERS = ("tpe", "random")
 PRUNERS = ("median", "threshold", "none")
 SUBMITIT_CLUSTERS = ("slurm", "local", "debug")
+LEDGER_JOURNALS = ("wal", "delete")
+"""SQLite journal modes of the ledger (``ledger_journal``; sweep/ledger.py says why)."""
 
 
 class ConfigError(ValueError):
@@ -108,10 +110,12 @@ class ExecutorConfig:
     partition: str = ""
     """slurm: partition ("" = the cluster's default)."""
     timeout_min: float = within(0, default=0.0)
-    """Time limit per job attempt, in minutes; 0 = none. local, ray: an attempt
-    still running then is stopped (its worker killed) and recorded as
-    ``timed_out``, retried while ``max_attempts`` allows; slurm: the job's time
-    limit, which Slurm enforces (required, > 0; conf/executor/slurm.yaml: 240)."""
+    """Time limit per job attempt, in minutes; 0 = none. An attempt still
+    running then is stopped (its worker killed, its Slurm job cancelled) and
+    recorded as ``timed_out``, retried while ``max_attempts`` allows, the same
+    on every executor. It counts from the runner's start in a local worker,
+    from submission under Ray, and from the job's start under Slurm, where it
+    is also the job's Slurm time limit (required, > 0; conf/executor/slurm.yaml: 240)."""
     slurm: dict[str, Any] = field(default_factory=dict)
     """slurm: extra submitit parameters, passed as slurm_KEY=VALUE."""
     poll_seconds: float = within(0, 3600, default=0.0)
@@ -318,8 +322,8 @@ def validate(c: SweepConfig) -> None:
 
         if not torch.cuda.is_available():
             raise ConfigError(f"device: '{c.device}' but no CUDA device is visible here; allowed: cpu")
-    if c.ledger_journal not in ("wal", "delete"):
-        _bad("ledger_journal", repr(c.ledger_journal), ("wal", "delete"))
+    if c.ledger_journal not in LEDGER_JOURNALS:
+        _bad("ledger_journal", repr(c.ledger_journal), LEDGER_JOURNALS)
     ex = c.executor
     if ex.name not in EXECUTORS:
         _bad("executor.name", repr(ex.name), EXECUTORS)
@@ -409,21 +413,23 @@ def find_runner(path: str) -> None:
                           "e.g. runners:run_group")
 
 
-def resolve_runner(path: str):
-    """Import a "module:function" string; ConfigError naming `runner` if it fails."""
+def resolve_runner(path: str, what: str = "runner"):
+    """Import a "module:function" string (the runner, or a job's hook); ConfigError
+    naming ``what`` if it fails. Either is called as fn(x, on_update=...)."""
     mod, sep, fn = path.partition(":")
     if not sep or not mod or not fn:
-        raise ConfigError(f"runner: '{path}'; allowed: a 'module:function' string, e.g. runners:run_group")
+        raise ConfigError(f"{what}: '{path}'; allowed: a 'module:function' string, e.g. runners:run_group")
     try:
         obj = getattr(importlib.import_module(mod), fn)
     except Exception as e:  # ImportError, AttributeError, or the module failing to import
-        raise ConfigError(f"runner: cannot import '{path}' ({type(e).__name__}: {_one_line(e)})") from e
+        raise ConfigError(f"{what}: cannot import '{path}' ({type(e).__name__}: {_one_line(e)})") from e
     if not callable(obj):
-        raise ConfigError(f"runner: '{path}' is not callable")
+        raise ConfigError(f"{what}: '{path}' is not callable")
     try:
         inspect.signature(obj).bind(None, on_update=None)
     except TypeError as e:
-        raise ConfigError(f"runner: '{path}' cannot be called as fn(spec, on_update=...) ({e}); "
+        example = "fn(spec, on_update=...)" if what == "runner" else "fn(args, on_update=...)"
+        raise ConfigError(f"{what}: '{path}' cannot be called as {example} ({e}); "
                           "allowed: a job callable such as runners:run_group") from e
     except ValueError:
         pass  # no signature to read (some builtins): left to the first job

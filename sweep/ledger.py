@@ -1,11 +1,12 @@
 """The sweep's ledger: one SQLite file, schema as docs/ledger.md.
 
 Only the driver writes it, and it commits after every state change of a job,
-so a killed driver loses only the jobs that were in flight. Additions to the
-documented schema (allowed by docs/ledger.md): ``attempts.worker`` and the
-``meta`` keys ``settings`` (what a resumed sweep must match, see
-:func:`sweep.expand.settings`) and ``invocations`` (how many times the sweep
-was started).
+so a killed driver loses only the jobs that were in flight. Every SQL statement
+of the sweep is here: nothing outside this module touches the connection.
+Additions to the documented schema (allowed by docs/ledger.md):
+``attempts.worker``, the ``meta`` keys ``settings`` (what a resumed sweep must
+match, see :func:`sweep.plan.settings`) and ``invocations`` (how many times the
+sweep was started), and a search's ``trials`` table (:data:`TRIALS_SCHEMA`).
 
 Journal: WAL with synchronous=NORMAL by default, so a commit costs no fsync
 (on this VM's disk an fsync is ~10-30 ms, which would dominate the scheduler)
@@ -21,12 +22,12 @@ import math
 import os
 import signal
 import sqlite3
-import time
 from pathlib import Path
 from typing import Any, Iterable
 from urllib.parse import quote
 
-from sweep.expand import Job, Run
+from sweep.outcome import Outcome
+from sweep.plan import Job, Run
 
 FILENAME = "ledger.sqlite"
 
@@ -68,7 +69,24 @@ COMMIT;
 """
 TABLES = ("meta", "jobs", "attempts", "runs")
 
-JOURNALS = ("wal", "delete")
+TRIALS_SCHEMA = """
+CREATE TABLE IF NOT EXISTS trials (
+    study TEXT, number INTEGER, job_id TEXT, state TEXT, value REAL,
+    params TEXT, distributions TEXT, intermediate TEXT, user_attrs TEXT,
+    started_at REAL, finished_at REAL,
+    PRIMARY KEY (study, number)
+);
+"""
+"""A search's mirror of its Optuna study, one row per trial (only a search's
+ledger has it): state (RUNNING | COMPLETE | PRUNED | FAIL | WAITING), value
+(median evaluation return; for a pruned trial its last reported training
+return), params and distributions (JSON, Optuna's ``distribution_to_json``),
+intermediate (JSON {update: median training return}), user_attrs (JSON:
+job_id, interrupted, retry_of)."""
+
+TRIAL_COLUMNS = ("study", "number", "job_id", "state", "value", "params", "distributions",
+                 "intermediate", "user_attrs", "started_at", "finished_at")
+"""The columns of ``trials``, in table order: the keys of :meth:`Ledger.record_trial`'s row."""
 
 FINISHED = ("ok", "diverged")
 """Run statuses that are results: a resumed sweep skips these runs."""
@@ -154,6 +172,10 @@ class Ledger:
     def close(self) -> None:
         self.con.close()
 
+    def rollback(self) -> None:
+        """Drop an uncommitted write (one cut short by a signal must not be half-kept)."""
+        self.con.rollback()
+
     # ------------------------------------------------------------ meta
 
     def meta(self, key: str, default: Any = None) -> Any:
@@ -200,9 +222,9 @@ class Ledger:
         """Attempts left open by a driver that died: their workers died with it
         (they are killed when the driver's process ends). Returns how many."""
         n = self.con.execute(
-            "UPDATE attempts SET finished_at = ?, outcome = 'worker_died', "
+            "UPDATE attempts SET finished_at = ?, outcome = ?, "
             "error = 'the driver stopped before this attempt finished' "
-            "WHERE finished_at IS NULL", (now,)).rowcount
+            "WHERE finished_at IS NULL", (now, Outcome.WORKER_DIED)).rowcount
         self.con.execute("UPDATE jobs SET status = 'pending' WHERE status = 'running'")
         self.con.commit()
         return n
@@ -245,14 +267,14 @@ class Ledger:
         self.con.execute(
             "UPDATE jobs SET status = 'done', finished_at = ?, wall_seconds = ?, worker = ?, "
             "error = NULL WHERE job_id = ?", (now, now - started, worker, job.job_id))
-        self.con.execute("UPDATE attempts SET finished_at = ?, outcome = 'ok', worker = ? "
-                         "WHERE job_id = ? AND attempt = ?", (now, worker, job.job_id, attempt))
+        self.con.execute("UPDATE attempts SET finished_at = ?, outcome = ?, worker = ? "
+                         "WHERE job_id = ? AND attempt = ?", (now, Outcome.OK, worker, job.job_id, attempt))
         self._touch(now)
         self.con.commit()
 
-    def fail_attempt(self, job: Job, attempt: int, outcome: str, error: str, worker: str,
+    def fail_attempt(self, job: Job, attempt: int, outcome: Outcome, error: str, worker: str,
                      now: float, final: bool, status: str = "failed") -> None:
-        """Store a failed attempt (outcome 'error', 'worker_died', 'timed_out' or 'pruned').
+        """Store an attempt without a result (any outcome but ``ok``).
         final: no attempts left in this invocation, so the job and its runs get
         ``status`` ('failed', or 'pruned' for a search trial stopped by its pruner)."""
         self.con.execute("UPDATE attempts SET finished_at = ?, outcome = ?, error = ?, worker = ? "
@@ -265,6 +287,19 @@ class Ledger:
                                  "WHERE run_id = ?",
                                  [(status, last_line(error), now, r.run_id) for r in job.runs])
         self._touch(now)
+        self.con.commit()
+
+    # ------------------------------------------------------------ search trials
+
+    def add_trials_table(self) -> None:
+        """Create ``trials`` (:data:`TRIALS_SCHEMA`) if this ledger has none yet."""
+        self.con.executescript(TRIALS_SCHEMA)
+
+    def record_trial(self, row: dict[str, Any]) -> None:
+        """Insert or replace one trial's row; ``row`` has exactly :data:`TRIAL_COLUMNS`."""
+        self.con.execute(
+            f"INSERT OR REPLACE INTO trials ({', '.join(TRIAL_COLUMNS)}) "
+            f"VALUES ({', '.join('?' * len(TRIAL_COLUMNS))})", [row[c] for c in TRIAL_COLUMNS])
         self.con.commit()
 
     def _touch(self, now: float) -> None:
@@ -284,7 +319,6 @@ class Ledger:
                     "GROUP BY status", chunk):
                 out[status] = out.get(status, 0) + n
         return out
-
 
     def failed_runs(self, run_ids: Iterable[str]) -> list[tuple[str, str | None]]:
         """(run_id, reason) of the given runs that failed, in run-id order."""
@@ -357,7 +391,3 @@ def _jsonable(v):
     if hasattr(v, "tolist"):
         return v.tolist()
     return str(v)
-
-
-def now() -> float:
-    return time.time()

@@ -5,18 +5,20 @@ and ledger (``+experiment=cartpole_search``, config ``search``).
 One trial is one job: ``seeds`` seeds of the trial's network stacked in one
 process (:class:`TrialJob`); its value is the median of the members'
 evaluation returns. The driver (:func:`run`) asks Optuna for a trial whenever
-a worker is free (:class:`TrialFeed`, fed to :func:`sweep.driver._dispatch`)
+a worker is free (:class:`TrialFeed`, fed to :func:`sweep.dispatch.dispatch`)
 and tells it the outcome: COMPLETE, PRUNED (the job stopped itself, see
 below) or FAIL (the runner raised on every one of ``max_attempts``
 attempts; the study goes on). Every trial's job and runs go into the ledger
 like a grid's (run ids carry the trial number), and the ``trials`` table
-(:data:`TRIALS_SCHEMA`) mirrors the study for the report.
+(:data:`sweep.ledger.TRIALS_SCHEMA`) mirrors the study for the report.
 
-Pruning happens inside the running job: :func:`pruning_hook` wraps the
-runner's ``on_update``, reports the median over members of the update's
-training return to the trial in the shared storage, and raises
-``optuna.TrialPruned`` when the pruner says so; the worker reports that as a
-``pruned`` outcome, which is never retried.
+Pruning happens inside the running job: :func:`pruning_hook` is the trial
+job's hook (:attr:`sweep.plan.Job.hook`). It wraps the runner's
+``on_update``, reports the median over members of the update's training
+return to the trial in the shared storage, and raises :class:`TrialPruned`
+(a :class:`sweep.worker.Stop`) when the pruner says so; the worker reports
+that as a ``pruned`` outcome, which is never retried. Optuna is imported here
+only: the worker knows the hook by its name.
 
 Storage: ``SWEEP/optuna.journal``, a :class:`optuna.storages.JournalStorage`
 on a :class:`~optuna.storages.journal.JournalFileBackend`. Several processes
@@ -43,17 +45,20 @@ import json
 import logging
 import math
 import statistics
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from sweep import driver, executors
-from sweep.config import SearchConfig, SweepConfig, resolve_runner
-from sweep.expand import Job, Run, job_id, job_spec, run_id
-from sweep.ledger import FILENAME, Ledger, last_line
-from sweep.lock import SweepLock
+from sweep import session
+from sweep.config import SearchConfig, SweepConfig
+from sweep.dispatch import Feed, dispatch
+from sweep.executors import placement
+from sweep.ledger import Ledger, last_line
+from sweep.outcome import Outcome
+from sweep.plan import Job, Run, job_id, job_spec, run_id
+from sweep.progress import Progress, duration
+from sweep.worker import Stop
 
 log = logging.getLogger("sweep")
 
@@ -63,19 +68,13 @@ JOURNAL = "optuna.journal"
 DIRECTION = "maximize"
 """The objective is an evaluation return."""
 
-TRIALS_SCHEMA = """
-CREATE TABLE IF NOT EXISTS trials (
-    study TEXT, number INTEGER, job_id TEXT, state TEXT, value REAL,
-    params TEXT, distributions TEXT, intermediate TEXT, user_attrs TEXT,
-    started_at REAL, finished_at REAL,
-    PRIMARY KEY (study, number)
-);
-"""
-"""The ledger's mirror of the study, one row per trial: state (RUNNING |
-COMPLETE | PRUNED | FAIL | WAITING), value (median evaluation return; for a
-pruned trial its last reported training return), params and distributions
-(JSON, Optuna's ``distribution_to_json``), intermediate (JSON {update:
-median training return}), user_attrs (JSON: job_id, interrupted, retry_of)."""
+PRUNING_HOOK = "sweep.search:pruning_hook"
+"""A trial job's hook (:attr:`sweep.plan.Job.hook`): :func:`pruning_hook`."""
+
+
+class TrialPruned(Stop):
+    """The pruner stopped the trial inside its job. Named as Optuna's own
+    exception, the name every ledger's pruned reasons carry."""
 
 
 # ---------------------------------------------------------------- trials as jobs
@@ -94,10 +93,10 @@ class TrialRun(Run):
 
 @dataclass
 class TrialJob(Job):
-    """The job of one trial: every seed of the trial's network, stacked."""
+    """The job of one trial: every seed of the trial's network, stacked; its
+    hook (:data:`PRUNING_HOOK`) reports to the trial named by ``hook_args``
+    (:func:`trial_ref`)."""
 
-    trial: dict[str, Any] | None = None
-    """What the worker needs to report to the trial: :func:`trial_ref`."""
     number: int = 0
     """The trial's number in the study."""
 
@@ -126,7 +125,8 @@ def suggest(trial, s: SearchConfig) -> dict[str, Any]:
 
 def trial_job(cfg: SweepConfig, number: int, params: dict[str, Any], ref: dict | None) -> TrialJob:
     """The job evaluating one trial's params: seeds 0..seeds-1 (the same for
-    every trial, so trials differ only in their network)."""
+    every trial, so trials differ only in their network). ``ref``: the trial
+    to report to (:func:`trial_ref`), None for a job that only names one."""
     topology = (int(params["width"]),) * int(params["layers"])
     seeds = list(range(cfg.seeds))
     spec = job_spec(cfg, params["net"], topology, seeds)
@@ -134,7 +134,8 @@ def trial_job(cfg: SweepConfig, number: int, params: dict[str, Any], ref: dict |
                             ("surrogate", "surrogate"), ("surrogate_width", "width")):
         if key in params:
             spec["snn"][field_name] = params[key]
-    return TrialJob(cfg.task.name, params["net"], topology, seeds, spec, trial=ref, number=number)
+    return TrialJob(cfg.task.name, params["net"], topology, seeds, spec, hook=PRUNING_HOOK if ref else "",
+                    hook_args=ref, number=number)
 
 
 def trial_ref(cfg: SweepConfig, study_name: str, trial_id: int) -> dict[str, Any]:
@@ -193,7 +194,7 @@ def pruning_hook(ref: dict[str, Any], on_update: Callable | None) -> Callable:
     ``search.report_every`` PPO updates, report the median over members of ``row["episode_return"]`` (the
     returns of episodes that ended during the update; NaN entries are left
     out, and an update where none ended reports nothing) to the trial, and
-    raise ``optuna.TrialPruned`` if the pruner says so."""
+    raise :class:`TrialPruned` if the pruner says so."""
     import optuna
 
     trial = None
@@ -215,14 +216,14 @@ def pruning_hook(ref: dict[str, Any], on_update: Callable | None) -> Callable:
         value = statistics.median(values)
         trial.report(value, update)
         if trial.should_prune():
-            raise optuna.TrialPruned(f"pruned at update {update}: median training return {value:.4g}")
+            raise TrialPruned(f"pruned at update {update}: median training return {value:.4g}")
 
     return hook
 
 
 # ---------------------------------------------------------------- the driver side
 
-class TrialFeed(driver.Feed):
+class TrialFeed(Feed):
     """The dispatch loop's jobs: a new trial whenever a worker is free, until
     ``to_ask`` trials are asked; retries of failed attempts first. Tells the
     study every final outcome and mirrors it into the ledger."""
@@ -282,16 +283,15 @@ def record_trial(ledger: Ledger, study, number: int) -> None:
     from optuna.distributions import distribution_to_json
 
     t = study.get_trials(deepcopy=False)[number]  # numbers are 0..n-1 in order
-    ledger.con.execute(
-        "INSERT OR REPLACE INTO trials (study, number, job_id, state, value, params, distributions, "
-        "intermediate, user_attrs, started_at, finished_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-        (study.study_name, t.number, t.user_attrs.get("job_id"), t.state.name,
-         t.value if t.value is not None and math.isfinite(t.value) else None,
-         json.dumps(t.params), json.dumps({k: distribution_to_json(d) for k, d in t.distributions.items()}),
-         json.dumps({str(k): v for k, v in sorted(t.intermediate_values.items())}),
-         json.dumps(t.user_attrs), t.datetime_start.timestamp() if t.datetime_start else None,
-         t.datetime_complete.timestamp() if t.datetime_complete else None))
-    ledger.con.commit()
+    ledger.record_trial({
+        "study": study.study_name, "number": t.number, "job_id": t.user_attrs.get("job_id"),
+        "state": t.state.name, "value": t.value if t.value is not None and math.isfinite(t.value) else None,
+        "params": json.dumps(t.params),
+        "distributions": json.dumps({k: distribution_to_json(d) for k, d in t.distributions.items()}),
+        "intermediate": json.dumps({str(k): v for k, v in sorted(t.intermediate_values.items())}),
+        "user_attrs": json.dumps(t.user_attrs),
+        "started_at": t.datetime_start.timestamp() if t.datetime_start else None,
+        "finished_at": t.datetime_complete.timestamp() if t.datetime_complete else None})
 
 
 def fail_interrupted(cfg: SweepConfig, study, ledger: Ledger, now: float) -> int:
@@ -311,7 +311,7 @@ def fail_interrupted(cfg: SweepConfig, study, ledger: Ledger, now: float) -> int
         else:
             study.enqueue_trial(t.params, user_attrs={"retry_of": t.number}, skip_if_exists=False)
             job = trial_job(cfg, t.number, t.params, None)
-            ledger.fail_attempt(job, ledger.attempts_so_far(job.job_id), "worker_died",
+            ledger.fail_attempt(job, ledger.attempts_so_far(job.job_id), Outcome.WORKER_DIED,
                                 "the driver stopped before this trial finished; its params run "
                                 "again as a new trial", "", now, final=True)
             log.info("resume: trial %d was running when the last driver stopped; failed and "
@@ -331,68 +331,52 @@ def run(cfg: SweepConfig, argv: list[str]) -> int:
     study has n_trials finished trials and at least one complete, 1 otherwise
     (or the report failed), 2 bad config / folder in use, 130 interrupted."""
     sweep_dir = Path(cfg.results_dir)
-    driver._check_resumable(sweep_dir / FILENAME, cfg)
     study_name = cfg.search.study or cfg.name
-    if cfg.dry_run:
-        _print_plan(cfg, sweep_dir, study_name)
-        return 0
-    resolve_runner(cfg.runner)  # imports it: code execution, only now that jobs will run
-    driver.make_sweep_dir(sweep_dir)
-    with SweepLock(sweep_dir):
-        handler = driver._log_to(sweep_dir / driver.LOG_FILE)
-        try:
-            return _run_locked(cfg, argv, sweep_dir, study_name)
-        finally:
-            log.removeHandler(handler)
-            handler.close()
+    return session.run(cfg, argv, lambda finished: print_plan(cfg, sweep_dir, study_name),
+                       lambda s: _run(s, study_name))
 
 
-def _run_locked(cfg: SweepConfig, argv: list[str], sweep_dir: Path, study_name: str) -> int:
+def _run(s: session.Session, study_name: str) -> int:
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    t0 = time.time()
-    ledger = Ledger(sweep_dir / FILENAME, journal=cfg.ledger_journal)
-    ledger.con.executescript(TRIALS_SCHEMA)
-    ledger.close_interrupted(t0)
-    driver._write_meta(ledger, cfg, argv, t0)
+    cfg, ledger, sweep_dir = s.cfg, s.ledger, s.sweep_dir
+    ledger.add_trials_table()
     ledger.set_meta({"search": {"study": study_name, "direction": DIRECTION,
                                 "storage": JOURNAL, "n_trials": cfg.search.n_trials}})
     store = storage(sweep_dir / JOURNAL)
     existing = len(optuna.load_study(study_name=study_name, storage=store).trials) \
         if study_name in optuna.get_all_study_names(store) else 0
-    workers = executors.placement(cfg, cfg.search.n_trials).workers
+    workers = placement(cfg, cfg.search.n_trials).workers
     study = optuna.create_study(study_name=study_name, storage=store, direction=DIRECTION,
                                 load_if_exists=True, pruner=make_pruner(cfg.search),
                                 sampler=make_sampler(cfg.search, existing, parallel=workers != 1))
-    fail_interrupted(cfg, study, ledger, t0)
+    fail_interrupted(cfg, study, ledger, s.t0)
     before = counted(study)
     to_ask = max(0, cfg.search.n_trials - before)
     log.info("search %s: study %s, %d of %d trials finished before, %d to run (%d seeds each)",
              cfg.name, study_name, before, cfg.search.n_trials, to_ask, cfg.seeds)
 
     feed = TrialFeed(cfg, study, ledger, to_ask)
-    progress = driver.Progress(to_ask * cfg.seeds, {"ok": 0, "diverged": 0}, enabled=cfg.progress)
-    stopped = driver._dispatch(cfg, ledger, [], sweep_dir, progress, feed=feed) if to_ask else None
+    progress = Progress(to_ask * cfg.seeds, {"ok": 0, "diverged": 0}, enabled=cfg.progress)
+    stopped = dispatch(cfg, ledger, feed, sweep_dir, progress) if to_ask else None
     progress.close()
 
     trials = study.get_trials(deepcopy=False)
     complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
-    ledger.close()
-    states = {s: sum(t.state.name == s for t in trials if not t.user_attrs.get("interrupted"))
-              for s in ("COMPLETE", "PRUNED", "FAIL")}
+    states = {st: sum(t.state.name == st for t in trials if not t.user_attrs.get("interrupted"))
+              for st in ("COMPLETE", "PRUNED", "FAIL")}
     best = (f"; best trial {study.best_trial.number}: {study.best_value:.4g} "
             f"{json.dumps(study.best_params, sort_keys=True)}") if complete else ""
-    summary = (f"search {cfg.name}: {counted(study)}/{cfg.search.n_trials} trials (complete "
-               f"{states['COMPLETE']}, pruned {states['PRUNED']}, failed {states['FAIL']}) in "
-               f"{driver._duration(time.time() - t0)}{best}; study {sweep_dir / JOURNAL}")
-    log.info(summary)
-    print(summary, file=sys.stderr)
-    return driver.finish(cfg, sweep_dir, stopped, complete=bool(complete) and counted(study) >= cfg.search.n_trials,
-                         reportable=bool(complete), what="search")
+    s.summary(f"search {cfg.name}: {counted(study)}/{cfg.search.n_trials} trials (complete "
+              f"{states['COMPLETE']}, pruned {states['PRUNED']}, failed {states['FAIL']}) in "
+              f"{duration(time.time() - s.t0)}{best}; study {sweep_dir / JOURNAL}")
+    return s.finish(stopped, complete=bool(complete) and counted(study) >= cfg.search.n_trials,
+                    reportable=bool(complete), what="search")
 
 
-def _print_plan(cfg: SweepConfig, sweep_dir: Path, study_name: str) -> None:
+def print_plan(cfg: SweepConfig, sweep_dir: Path, study_name: str) -> None:
+    """The dry run: the study, its space, and how many trials are left to run."""
     s = cfg.search
     journal = sweep_dir / JOURNAL
     print(f"search {cfg.name}: task {cfg.task.name}, study {study_name}, {s.n_trials} trials, "

@@ -2,7 +2,11 @@
 
 :func:`execute` is the single place where a job is run, whatever the executor
 (local process, Ray task, Slurm job): it sets the thread count, builds the
-``RunSpec``, calls the configured runner and returns its records.
+``RunSpec``, wraps ``on_update`` in the job's hook if it has one, calls the
+configured runner and returns its records. Runner and hook are named by
+"module:function", so this module knows no particular client of them (the
+search's pruner among them): a hook that wants the job to end on purpose
+raises :class:`Stop`.
 """
 from __future__ import annotations
 
@@ -18,6 +22,9 @@ import traceback
 from dataclasses import dataclass
 from typing import Any, Callable
 
+from sweep.config import resolve_runner
+from sweep.outcome import Outcome
+
 
 @dataclass
 class Attempt:
@@ -30,9 +37,16 @@ class Attempt:
     """The RunSpec as a plain dict; the executor sets its device and threads."""
     runner: str
     """"module:function" of the job callable (SweepConfig.runner)."""
-    trial: dict[str, Any] | None = None
-    """A search trial's reference (sweep.search.trial_ref): the job reports its
-    training returns to the trial and stops itself when the pruner says so."""
+    hook: str = ""
+    """"module:function" wrapping the runner's ``on_update`` (:attr:`sweep.plan.Job.hook`); "" for none."""
+    hook_args: dict[str, Any] | None = None
+    """Plain data the hook is built from (:attr:`sweep.plan.Job.hook_args`)."""
+
+
+class Stop(Exception):
+    """Raised by a job's hook to end the job on purpose: reported as
+    ``pruned`` (final, never retried), with ``"{type name}: {message}"`` as
+    its reason, never as an error."""
 
 
 def execute(task: Attempt, on_update: Callable | None = None,
@@ -44,8 +58,6 @@ def execute(task: Attempt, on_update: Callable | None = None,
     are not the job's time)."""
     from runners.spec import RunSpec
 
-    from sweep.config import resolve_runner
-
     threads = int(task.spec.get("threads") or 0)
     if threads > 0:
         import torch
@@ -53,30 +65,26 @@ def execute(task: Attempt, on_update: Callable | None = None,
         torch.set_num_threads(threads)
     runner = resolve_runner(task.runner)
     spec = RunSpec.from_dict(task.spec)
-    if task.trial is not None:
-        from sweep.search import pruning_hook
-
-        on_update = pruning_hook(task.trial, on_update)
+    if task.hook:
+        on_update = resolve_runner(task.hook, what="hook")(task.hook_args, on_update)
     if on_start is not None:
         on_start()
     records = runner(spec, on_update=on_update)
     return records, describe_worker(task.spec.get("device", "cpu"))
 
 
-def execute_captured(task: Attempt, on_update: Callable | None = None,
-                     on_start: Callable[[], None] | None = None) -> tuple:
-    """execute(), with the job's own exception turned into data: ("done",
-    records, worker), ("pruned", why) for a search trial stopped by its pruner,
-    or ("error", traceback). Every executor reports a job's outcome in this one
-    format; only a dead worker is left to the executor."""
+def execute_captured(task: Attempt, on_start: Callable[[], None] | None = None) -> tuple:
+    """execute(), with the job's own end turned into data: (OK, records,
+    worker), (PRUNED, why) when a hook stopped it (:class:`Stop`), or (ERROR,
+    traceback). Every executor reports a job's outcome in this one format;
+    only a dead worker or a time limit is left to the executor."""
     try:
-        records, worker = execute(task, on_update, on_start)
-        return ("done", records, worker)
-    except Exception as e:
-        optuna = sys.modules.get("optuna")  # loaded if this job is a search trial
-        if optuna is not None and isinstance(e, optuna.TrialPruned):
-            return ("pruned", f"TrialPruned: {e}")
-        return ("error", traceback.format_exc())
+        records, worker = execute(task, on_start=on_start)
+        return (Outcome.OK, records, worker)
+    except Stop as e:
+        return (Outcome.PRUNED, f"{type(e).__name__}: {e}")
+    except Exception:
+        return (Outcome.ERROR, traceback.format_exc())
 
 
 def describe_worker(device: str) -> str:
@@ -85,10 +93,10 @@ def describe_worker(device: str) -> str:
 
 # ---------------------------------------------------------------- local pool
 
-def serve(conn, parent_pid: int, progress_seconds: float) -> None:
-    """The local worker loop: receive an Attempt, send ("started",) when its
-    runner starts, then ("done", records, worker) or ("error", traceback);
-    ("progress", payload) while it trains. A None message ends the loop."""
+def serve(conn, parent_pid: int) -> None:
+    """The local worker loop: receive an Attempt, send ("started", job_id)
+    when its runner starts, then (outcome, job_id, ...) as
+    :func:`execute_captured` returns it. A None message ends the loop."""
     _die_with_parent(parent_pid)
     # Ctrl-C reaches the whole process group; the driver decides what stops.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -99,32 +107,14 @@ def serve(conn, parent_pid: int, progress_seconds: float) -> None:
             return
         if task is None:
             return
-        last = [0.0]
-
-        def on_update(*args, **kwargs):
-            # Rate-limited: a pipe write per PPO update would slow small runs.
-            t = time.monotonic()
-            if t - last[0] >= progress_seconds:
-                last[0] = t
-                conn.send(("progress", task.job_id, _picklable(args, kwargs)))
-
-        kind, *rest = execute_captured(task, on_update, lambda: conn.send(("started", task.job_id)))
+        kind, *rest = execute_captured(task, lambda: conn.send(("started", task.job_id)))
         try:
             payload = pickle.dumps((kind, task.job_id, *rest))
         except Exception as e:  # a runner's result the driver cannot receive is the job's error
-            payload = pickle.dumps(("error", task.job_id, f"the runner's result cannot be sent to the driver "
+            payload = pickle.dumps((Outcome.ERROR, task.job_id, f"the runner's result cannot be sent to the driver "
                                     f"(it must pickle: plain numbers, strings, lists, dicts): "
                                     f"{type(e).__name__}: {e}"))
         conn.send_bytes(payload)
-
-
-def _picklable(args, kwargs):
-    payload = {"args": args, "kwargs": kwargs}
-    try:
-        pickle.dumps(payload)
-        return payload
-    except Exception:
-        return {"repr": repr(payload)[:2000]}
 
 
 def _die_with_parent(parent_pid: int) -> None:

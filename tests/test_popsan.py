@@ -206,7 +206,7 @@ def test_tiny_ppo_run_on_cartpole():
 
 def test_antv4_popsan_experiments_compose():
     from sweep.config import load
-    from sweep.expand import grid_runs
+    from sweep.plan import grid_runs
 
     full = load(["+experiment=antv4_popsan"])
     assert full.task.name == "ant_v4" and full.grid.nets == ["snn", "popsan"] and full.seeds == 20

@@ -12,7 +12,7 @@ import pytest
 
 from sweep.__main__ import main
 from sweep.config import CONF_DIR, load
-from sweep.expand import expand, grid_runs, job_id, run_id
+from sweep.plan import expand, grid_runs, job_id, run_id
 
 ROOT = Path(__file__).resolve().parents[1]
 EXPERIMENTS = sorted(p.stem for p in (CONF_DIR / "experiment").glob("*.yaml"))

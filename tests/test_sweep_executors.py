@@ -54,9 +54,10 @@ def test_placement_splits_cores_and_gpus(monkeypatch):
 
     from sweep import executors
     from sweep.config import load
-    from sweep.expand import seeds_per_job
+    from sweep.executors import base
+    from sweep.plan import seeds_per_job
 
-    monkeypatch.setattr(executors, "cores", lambda: 16)
+    monkeypatch.setattr(base, "cores", lambda: 16)
     cpu = load(["+experiment=cartpole_grid"])
     assert executors.placement(cpu, 1200) == executors.Placement(16, 1, ["cpu"] * 16)
     assert executors.placement(cpu, 4) == executors.Placement(4, 4, ["cpu"] * 4)

@@ -214,7 +214,7 @@ def test_diverged_member_is_isolated(monkeypatch):
 def test_tracking_grid_job_runs_end_to_end():
     """The sweep's tracking_grid composes into job specs this runner accepts."""
     from sweep.config import load
-    from sweep.expand import expand
+    from sweep.plan import expand
 
     cfg = load(["+experiment=tracking_grid", "seeds=2", "seeds_per_job=2", "task.options.train_signals=16",
                 "task.options.val_signals=8", "task.options.samples=30", "task.options.epochs=1"])

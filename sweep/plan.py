@@ -1,4 +1,5 @@
-"""From a validated config to training runs and jobs.
+"""The plan of a sweep: from a validated config to training runs and jobs,
+their ids, the settings a resumed sweep must match, and the seed rounds.
 
 A *run* is one (task, net, topology, seed); its id never depends on how seeds
 are grouped. A *job* is K seeds of one (task, net, topology) trained stacked
@@ -45,6 +46,13 @@ class Job:
     """The plain dict for ``runners.RunSpec.from_dict`` (device/threads set at dispatch)."""
     variant: tuple[tuple[str, Any], ...] = ()
     """The values of the sweep's extra axes, already applied to ``spec``."""
+    hook: str = ""
+    """"module:function" of a wrapper of the runner's ``on_update``, built in
+    the worker as ``fn(hook_args, on_update) -> on_update``; "" for none. It may
+    stop the job on purpose by raising :class:`sweep.worker.Stop` (a search
+    trial's pruner does)."""
+    hook_args: dict[str, Any] | None = None
+    """Plain data for ``hook`` (picklable: it travels to the worker)."""
 
     @property
     def job_id(self) -> str:

@@ -1,0 +1,28 @@
+"""How one job attempt ended: the one vocabulary the worker, the executors,
+the dispatch loop and the ledger's ``attempts.outcome`` column share."""
+from __future__ import annotations
+
+from enum import StrEnum
+
+
+class Outcome(StrEnum):
+    """The outcome of one attempt; each value is what ``attempts.outcome``
+    stores (docs/ledger.md)."""
+
+    OK = "ok"
+    """The runner returned one valid record per member seed."""
+    ERROR = "error"
+    """The runner raised (or returned something invalid); the error is its traceback."""
+    WORKER_DIED = "worker_died"
+    """The process running the attempt ended without an answer (segfault, OOM
+    kill, a lost node, or the driver stopping while it ran)."""
+    TIMED_OUT = "timed_out"
+    """The attempt ran past ``executor.timeout_min`` and was stopped, whatever
+    the executor."""
+    PRUNED = "pruned"
+    """The job stopped itself on purpose (a hook raised :class:`sweep.worker.Stop`,
+    e.g. a search trial's pruner); final, never retried."""
+
+
+RETRIED = (Outcome.ERROR, Outcome.WORKER_DIED, Outcome.TIMED_OUT)
+"""Outcomes that cost one of ``max_attempts`` and are tried again while any are left."""
