@@ -99,6 +99,18 @@ def test_submitit_job_killed_is_retried(tmp_path):
     assert [(a, o) for a, o, _ in rows] == [(1, "worker_died"), (2, "ok")]
 
 
+def test_submitit_attempt_past_the_time_limit_is_timed_out_as_on_the_other_executors(tmp_path):
+    """executor.timeout_min under submitit (its local cluster: the Slurm code
+    path as subprocesses here): the same ledger outcome as the local pool and
+    Ray, timed_out, then the retry completes. The limit counts from the job's
+    start, which includes a fresh interpreter's imports here (~2 s): 0.25 min
+    is generous for them and far below the 600 s hang."""
+    rows = _fault_once(tmp_path, "hang_once", ["executor=slurm", "executor.cluster=local", "executor.workers=2",
+                                               "executor.timeout_min=0.25"])
+    assert [(a, o) for a, o, _ in rows] == [(1, "timed_out"), (2, "ok")]
+    assert "executor.timeout_min=0.25" in rows[0][2]
+
+
 @pytest.mark.slow  # >= 1 min by construction (the limit); the local executor's twin runs by default
 @pytest.mark.skipif(not HAS_RAY, reason="ray is not installed (pip install ray); it is optional")
 def test_ray_attempt_past_the_time_limit_is_cancelled_and_retried(tmp_path):
