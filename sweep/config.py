@@ -26,7 +26,8 @@ from typing import Any
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from runners.tasks import check_options
-from runners.spec import RESETS, SURROGATES, VALUE_SCALER_UPDATES, check_ranges, within, PopSANConfig, PPOConfig, SNNConfig
+from runners.spec import (RESETS, SURROGATES, VALUE_SCALER_UPDATES, PopSANConfig, PPOConfig, SNNConfig,
+                          check_ranges, describe_range, within)
 
 def _conf_dir() -> Path:
     """conf/ of the checkout, or the copy an installed wheel carries as sweep/conf/."""
@@ -126,7 +127,9 @@ class ExecutorConfig:
 class SearchConfig:
     """An Optuna study instead of the grid (conf/search/, sweep/search.py): one
     job per trial, ``seeds`` seeds stacked in it, the objective the median of
-    their evaluation returns. Ranges are [low, high], both included."""
+    their evaluation returns. Ranges are [low, high], both included; where a
+    range field is declared ``within`` bounds, both ends must lie in them
+    (:func:`check_spans`)."""
 
     enabled: bool = False
     """Run the study (``+experiment=cartpole_search``) instead of ``grid``."""
@@ -155,17 +158,17 @@ class SearchConfig:
     this VM), against ~60 ms for a small Cartpole update at the paper's budget."""
     nets: list[str] = field(default_factory=lambda: ["ann", "snn"])
     """Network types to choose from; a subset of task.nets."""
-    layers: list[int] = field(default_factory=lambda: [1, 4])
-    """Hidden layers, integer range; every layer has the same width (as the paper's grid)."""
-    widths: list[int] = field(default_factory=lambda: [2, 2048])
+    layers: list[int] = within(1, default_factory=lambda: [1, 4])
+    """Hidden layers, integer range, low >= 1; every layer has the same width (as the paper's grid)."""
+    widths: list[int] = within(1, default_factory=lambda: [2, 2048])
     """Neurons per hidden layer, integer range on a log scale; low >= 1."""
-    decay: list[float] = field(default_factory=lambda: [0.0, 0.95])
+    decay: list[float] = within(0, 1, high_open=True, default_factory=lambda: [0.0, 0.95])
     """snn: membrane decay per tick, within [0, 1) (Table 1 uses 0.2)."""
-    threshold: list[float] = field(default_factory=lambda: [0.05, 2.0])
+    threshold: list[float] = within(0, low_open=True, default_factory=lambda: [0.05, 2.0])
     """snn: firing threshold, log scale; low > 0 (Table 1 uses 0.5)."""
     surrogates: list[str] = field(default_factory=lambda: list(SURROGATES))
     """snn: surrogate functions to choose from (rectangular | polynomial | sigmoid | gaussian)."""
-    surrogate_width: list[float] = field(default_factory=lambda: [0.05, 2.0])
+    surrogate_width: list[float] = within(0, low_open=True, default_factory=lambda: [0.05, 2.0])
     """snn: surrogate peak width, log scale; low > 0 (Table 1 uses 0.5)."""
 
 
@@ -261,6 +264,24 @@ def validate(c: SweepConfig) -> None:
         check_ranges(c)
     except ValueError as e:
         raise ConfigError(str(e)) from e
+    _validate_task(c)
+    _validate_grid(c)
+    _validate_ppo(c.ppo)
+    _validate_axes(c)
+    if c.snn.surrogate not in SURROGATES:
+        _bad("snn.surrogate", repr(c.snn.surrogate), SURROGATES)
+    if c.snn.reset not in RESETS:
+        _bad("snn.reset", repr(c.snn.reset), RESETS)
+    _validate_device(c.device)
+    if c.ledger_journal not in LEDGER_JOURNALS:
+        _bad("ledger_journal", repr(c.ledger_journal), LEDGER_JOURNALS)
+    _validate_executor(c.executor)
+    find_runner(c.runner)
+    if c.search.enabled:
+        _validate_search(c)
+
+
+def _validate_task(c: SweepConfig) -> None:
     tasks = options("task")
     if c.task.name not in tasks:
         _bad("task.name", repr(c.task.name), tasks)
@@ -269,6 +290,9 @@ def validate(c: SweepConfig) -> None:
             check_options(c.task.name, dict(c.task.options))
         except ValueError as e:
             raise ConfigError(str(e)) from e
+
+
+def _validate_grid(c: SweepConfig) -> None:
     if not c.grid.nets:
         raise ConfigError(f"grid.nets: empty; allowed: a list of {', '.join(c.task.nets)}")
     for net in c.grid.nets:
@@ -286,7 +310,10 @@ def validate(c: SweepConfig) -> None:
         if tuple(topo) in seen:
             raise ConfigError(f"grid.topologies: {list(topo)} appears twice")
         seen.add(tuple(topo))
-    p = c.ppo
+
+
+def _validate_ppo(p: PPOConfig) -> None:
+    """The constraints between PPO's fields (each field's own range is checked already)."""
     if p.rollouts % p.bptt:
         raise ConfigError(f"ppo.bptt: {p.bptt}; allowed: a divisor of ppo.rollouts={p.rollouts}")
     sequences = p.envs * (p.rollouts // p.bptt)
@@ -295,11 +322,14 @@ def validate(c: SweepConfig) -> None:
                           f"sequences per rollout (ppo.envs x ppo.rollouts / ppo.bptt)")
     if p.lr_min > p.lr_max:
         raise ConfigError(f"ppo.lr_min: {p.lr_min}; allowed: <= ppo.lr_max={p.lr_max}")
-    if c.ppo.checkpoint_interval % c.ppo.rollouts:
-        raise ConfigError(f"ppo.checkpoint_interval: {c.ppo.checkpoint_interval} env steps; allowed: 0 or a "
-                          f"multiple of ppo.rollouts={c.ppo.rollouts} (checkpoints fall right after an update)")
-    if c.ppo.value_scaler_update not in VALUE_SCALER_UPDATES:
-        _bad("ppo.value_scaler_update", repr(c.ppo.value_scaler_update), VALUE_SCALER_UPDATES)
+    if p.checkpoint_interval % p.rollouts:
+        raise ConfigError(f"ppo.checkpoint_interval: {p.checkpoint_interval} env steps; allowed: 0 or a "
+                          f"multiple of ppo.rollouts={p.rollouts} (checkpoints fall right after an update)")
+    if p.value_scaler_update not in VALUE_SCALER_UPDATES:
+        _bad("ppo.value_scaler_update", repr(p.value_scaler_update), VALUE_SCALER_UPDATES)
+
+
+def _validate_axes(c: SweepConfig) -> None:
     for key, values in c.axes.items():
         if key.split(".")[0] not in AXIS_SECTIONS or "." not in key:
             raise ConfigError(f"axes: '{key}'; allowed: a setting under {', '.join(s + '.' for s in AXIS_SECTIONS)}")
@@ -311,20 +341,19 @@ def validate(c: SweepConfig) -> None:
         _validate_variants(c)
     if c.grid.order not in GRID_ORDERS:
         _bad("grid.order", repr(c.grid.order), GRID_ORDERS)
-    if c.snn.surrogate not in SURROGATES:
-        _bad("snn.surrogate", repr(c.snn.surrogate), SURROGATES)
-    if c.snn.reset not in RESETS:
-        _bad("snn.reset", repr(c.snn.reset), RESETS)
-    if not re.fullmatch(r"cpu|cuda(:\d+)?", c.device):
-        _bad("device", repr(c.device), ("cpu", "cuda", "cuda:N"))
-    if c.device.startswith("cuda"):
+
+
+def _validate_device(device: str) -> None:
+    if not re.fullmatch(r"cpu|cuda(:\d+)?", device):
+        _bad("device", repr(device), ("cpu", "cuda", "cuda:N"))
+    if device.startswith("cuda"):
         import torch
 
         if not torch.cuda.is_available():
-            raise ConfigError(f"device: '{c.device}' but no CUDA device is visible here; allowed: cpu")
-    if c.ledger_journal not in LEDGER_JOURNALS:
-        _bad("ledger_journal", repr(c.ledger_journal), LEDGER_JOURNALS)
-    ex = c.executor
+            raise ConfigError(f"device: '{device}' but no CUDA device is visible here; allowed: cpu")
+
+
+def _validate_executor(ex: ExecutorConfig) -> None:
     if ex.name not in EXECUTORS:
         _bad("executor.name", repr(ex.name), EXECUTORS)
     if ex.name == "slurm" and ex.timeout_min <= 0:  # >= 0 is the field's own range
@@ -339,9 +368,6 @@ def validate(c: SweepConfig) -> None:
             importlib.import_module("ray")
         except ImportError as e:
             raise ConfigError(f"executor: ray is not installed ({e}); allowed here: local, slurm") from e
-    find_runner(c.runner)
-    if c.search.enabled:
-        _validate_search(c)
 
 
 def _validate_variants(c: SweepConfig) -> None:
@@ -386,15 +412,24 @@ def _validate_search(c: SweepConfig) -> None:
             _bad("search.nets", f"'{net}' (task {c.task.name})", c.task.nets)
     if not s.surrogates or any(f not in SURROGATES for f in s.surrogates):
         raise ConfigError(f"search.surrogates: {s.surrogates}; allowed: a list of {', '.join(SURROGATES)}")
-    ranges = {"layers": (lambda lo, hi: lo >= 1, "low >= 1"),
-              "widths": (lambda lo, hi: lo >= 1, "low >= 1"),
-              "decay": (lambda lo, hi: lo >= 0 and hi < 1, "within [0, 1)"),
-              "threshold": (lambda lo, hi: lo > 0, "low > 0"),
-              "surrogate_width": (lambda lo, hi: lo > 0, "low > 0")}
-    for key, (ok, rule) in ranges.items():
-        r = list(getattr(s, key))
-        if len(r) != 2 or r[0] > r[1] or not ok(*r):
-            raise ConfigError(f"search.{key}: {r}; allowed: [low, high], low <= high, {rule}")
+    check_spans(s, "search.")
+
+
+def check_spans(obj, prefix: str = "") -> None:
+    """ConfigError for the first [low, high] field of ``obj`` (a list-valued
+    field declared ``within`` bounds) that is not two values, low <= high,
+    both within the bounds: the ranges of a search space, written once next
+    to their fields as the scalar ranges are."""
+    for f in dataclasses.fields(obj):
+        rng, value = f.metadata.get("range"), getattr(obj, f.name)
+        if rng is None or not isinstance(value, list):
+            continue
+        low, high, low_open, high_open = rng
+        inside = all((low is None or (v > low if low_open else v >= low))
+                     and (high is None or (v < high if high_open else v <= high)) for v in value)
+        if len(value) != 2 or value[0] > value[1] or not inside:
+            rule = describe_range(rng) if high is not None else f"low {describe_range(rng)}"
+            raise ConfigError(f"{prefix}{f.name}: {list(value)}; allowed: [low, high], low <= high, {rule}")
 
 
 def find_runner(path: str) -> None:
