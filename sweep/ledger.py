@@ -111,6 +111,23 @@ def sqlite_uri(path: Path, readonly: bool = False) -> str:
     return f"file:{quote(str(Path(path).resolve()))}" + ("?mode=ro" if readonly else "")
 
 
+def copy_compact(src: Path, dst: Path) -> None:
+    """Copy the ledger at ``src`` into a new file ``dst``: SQLite's online
+    backup (a consistent state even while a driver commits; never a copy of
+    the file and its WAL), switched to a rollback journal so that it is one
+    self-contained file, and vacuumed."""
+    source = sqlite3.connect(sqlite_uri(src, readonly=True), uri=True, timeout=60.0)
+    target = sqlite3.connect(dst)
+    try:
+        source.backup(target)
+        target.execute("PRAGMA journal_mode=DELETE")
+        target.execute("VACUUM")
+        target.commit()
+    finally:
+        target.close()
+        source.close()
+
+
 class NotALedger(Exception):
     """A file where the ledger should be that is not one (one-line message)."""
 
@@ -319,6 +336,10 @@ class Ledger:
                     "GROUP BY status", chunk):
                 out[status] = out.get(status, 0) + n
         return out
+
+    def status_counts(self) -> dict[str, int]:
+        """Runs per status over the whole ledger, e.g. {'ok': 238, 'diverged': 2}."""
+        return dict(self.con.execute("SELECT status, COUNT(*) FROM runs GROUP BY status").fetchall())
 
     def failed_runs(self, run_ids: Iterable[str]) -> list[tuple[str, str | None]]:
         """(run_id, reason) of the given runs that failed, in run-id order."""

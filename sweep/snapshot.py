@@ -17,7 +17,8 @@ import os
 import sqlite3
 import sys
 from pathlib import Path
-from sweep.ledger import FILENAME, failpoint, sqlite_uri
+
+from sweep.ledger import FILENAME, Ledger, copy_compact, failpoint
 
 
 def _ledger_path(p: Path) -> Path:
@@ -37,16 +38,7 @@ def snapshot(src: Path, dst: Path) -> Path:
                               "crashed); stop it or move that folder away first")
     tmp = dst.with_name(dst.name + ".partial")
     tmp.unlink(missing_ok=True)
-    source = sqlite3.connect(sqlite_uri(src, readonly=True), uri=True, timeout=60.0)
-    target = sqlite3.connect(tmp)
-    try:
-        source.backup(target)
-        target.execute("PRAGMA journal_mode=DELETE")
-        target.execute("VACUUM")
-        target.commit()
-    finally:
-        target.close()
-        source.close()
+    copy_compact(src, tmp)
     failpoint("snapshot-copied")
     os.replace(tmp, dst)  # the old snapshot stays whole until the new one is complete
     return dst
@@ -61,9 +53,11 @@ def main(argv: list[str]) -> int:
     except (OSError, sqlite3.Error) as e:
         print(f"snapshot: {e}", file=sys.stderr)
         return 2
-    con = sqlite3.connect(sqlite_uri(out, readonly=True), uri=True)
-    counts = dict(con.execute("SELECT status, COUNT(*) FROM runs GROUP BY status").fetchall())
-    con.close()
+    ledger = Ledger(out, readonly=True)
+    try:
+        counts = ledger.status_counts()
+    finally:
+        ledger.close()
     print(f"{out}: {out.stat().st_size / 1e6:.2f} MB, runs {counts}")
     return 0
 
