@@ -134,6 +134,35 @@ def _typed_axes(argv: list[str], axes: dict[str, list[str]]) -> dict[str, list]:
     return typed
 
 
+def _flag_error(argv: list[str], which: str | None) -> str | None:
+    """The one line refusing a flag sweep does not take, or None."""
+    for a in argv:
+        flag = a.split("=", 1)[0]
+        if flag in UNSUPPORTED and flag != "-c":
+            return f"sweep: {flag}: not supported; {UNSUPPORTED[flag]}"
+        if a.startswith("-") and not a.startswith("--cfg"):
+            return f"sweep: {a}: unknown flag; allowed: --help, --cfg [job|all], --resolve, --package KEY"
+    if which == "hydra":
+        return ("sweep: --cfg hydra: not supported; sweep composes without Hydra's runtime config, so there is "
+                "none to show; use --cfg job")
+    return None
+
+
+def _print_cfg(cfg, package: str | None) -> None:
+    """--cfg job [--package KEY]: the composed config (or one key of it) as YAML."""
+    from omegaconf import OmegaConf
+
+    from sweep.config import ConfigError
+
+    tree = OmegaConf.create(dataclasses.asdict(cfg))
+    if package:
+        node = OmegaConf.select(tree, package)
+        if node is None:
+            raise ConfigError(f"--package {package}: no such key in the composed config")
+        tree = node
+    print(OmegaConf.to_yaml(tree) if OmegaConf.is_config(tree) else tree)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     command = list(argv)  # as typed, -m included: what the ledger records as the command
@@ -147,39 +176,20 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     argv, which, package = _cfg_request(argv)
     argv, axes = _axes(argv)
-    for a in argv:
-        flag = a.split("=", 1)[0]
-        if flag in UNSUPPORTED and flag != "-c":
-            print(f"sweep: {flag}: not supported; {UNSUPPORTED[flag]}", file=sys.stderr)
-            return 2
-        if a.startswith("-") and not a.startswith("--cfg"):
-            print(f"sweep: {a}: unknown flag; allowed: --help, --cfg [job|all], --resolve, --package KEY",
-                  file=sys.stderr)
-            return 2
-    if which == "hydra":
-        print("sweep: --cfg hydra: not supported; sweep composes without Hydra's runtime config, so there is "
-              "none to show; use --cfg job", file=sys.stderr)
+    error = _flag_error(argv, which)
+    if error:
+        print(error, file=sys.stderr)
         return 2
 
-    from sweep.config import ConfigError, load
+    from sweep.config import ConfigError, load, validate
 
     try:
         cfg = load(argv)
         if axes is not None:
-            from sweep.config import validate
-
             cfg.axes = {**cfg.axes, **_typed_axes(argv, axes)}
             validate(cfg)
         if which:
-            from omegaconf import OmegaConf
-
-            tree = OmegaConf.create(dataclasses.asdict(cfg))
-            if package:
-                node = OmegaConf.select(tree, package)
-                if node is None:
-                    raise ConfigError(f"--package {package}: no such key in the composed config")
-                tree = node
-            print(OmegaConf.to_yaml(tree) if OmegaConf.is_config(tree) else tree)
+            _print_cfg(cfg, package)
             return 0
         if cfg.search.enabled:  # an Optuna study instead of the grid, through the same session and loop
             from sweep import search as mode

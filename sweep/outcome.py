@@ -18,11 +18,9 @@ class Outcome(StrEnum):
     kill, a lost node, or the driver stopping while it ran)."""
     TIMED_OUT = "timed_out"
     """The attempt ran past ``executor.timeout_min`` and was stopped, whatever
-    the executor."""
+    the executor. error, worker_died and timed_out each cost one of
+    ``max_attempts`` and are tried again while any are left."""
     PRUNED = "pruned"
     """The job stopped itself on purpose (a hook raised :class:`sweep.worker.Stop`,
     e.g. a search trial's pruner); final, never retried."""
 
-
-RETRIED = (Outcome.ERROR, Outcome.WORKER_DIED, Outcome.TIMED_OUT)
-"""Outcomes that cost one of ``max_attempts`` and are tried again while any are left."""
