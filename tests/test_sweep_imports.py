@@ -117,6 +117,33 @@ def test_no_import_circles_in_sweep():
     assert circles(edges) == []
 
 
+LAYERS = [
+    ("sweep.__main__",),
+    ("sweep.grid", "sweep.search"),                    # the modes
+    ("sweep.session", "sweep.dispatch"),
+    ("sweep.executors", "sweep.ledger", "sweep.snapshot"),
+    ("sweep.plan", "sweep.worker", "sweep.lock"),
+    ("sweep.config",),
+    ("sweep.outcome", "sweep.progress", "sweep.provenance", "sweep"),
+]
+"""Top to bottom: a module imports only from its own layer or those below
+(modes -> session/dispatch -> executors/ledger -> plan/worker -> config;
+sweep.executors stands for its submodules too)."""
+
+
+def _layer(module: str) -> int:
+    for i, names in enumerate(LAYERS):
+        if module in names or any(module.startswith(n + ".") for n in names if n != "sweep"):
+            return i
+    raise KeyError(f"{module}: in no layer of LAYERS; add it where it belongs")
+
+
+def test_imports_run_one_way():
+    edges, _ = graph()
+    upward = [f"{a} -> {b}" for a in sorted(edges) for b in sorted(edges[a]) if _layer(b) < _layer(a)]
+    assert upward == []
+
+
 def test_no_private_names_across_sweep_modules():
     _, private = graph()
     assert private == []

@@ -43,7 +43,8 @@ class SubmititExecutor(Remote):
         self.assign(attempt)
         job = self.executor.submit(execute_captured, attempt)
         self.inflight[attempt.job_id] = job
-        self.limit[attempt.job_id] = limit
+        if limit > 0:
+            self.limit[attempt.job_id] = limit
         return f"submitit:{job.job_id}"
 
     def poll(self, timeout: float | None = None) -> list[Event]:
@@ -64,7 +65,8 @@ class SubmititExecutor(Remote):
             time.sleep(min(1.0, self.poll_seconds))  # submitit caches sacct calls itself
 
     def _start_clocks(self) -> None:
-        for job_id in [j for j in self.limit if not self.limits.started(j)]:
+        """Start the clock of every job with a limit that is now seen running."""
+        for job_id in list(self.limit):
             if self.inflight[job_id].state == "RUNNING":
                 self.limits.start(job_id, self.limit.pop(job_id))
 
