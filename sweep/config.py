@@ -26,7 +26,8 @@ from typing import Any
 from omegaconf import MISSING, DictConfig, OmegaConf
 
 from runners.tasks import check_options
-from runners.spec import RESETS, SURROGATES, VALUE_SCALER_UPDATES, check_ranges, within, PopSANConfig, PPOConfig, SNNConfig
+from runners.spec import (RESETS, SURROGATES, VALUE_SCALER_UPDATES, PopSANConfig, PPOConfig, SNNConfig,
+                          check_ranges, describe_range, within)
 
 def _conf_dir() -> Path:
     """conf/ of the checkout, or the copy an installed wheel carries as sweep/conf/."""
@@ -52,6 +53,8 @@ EXECUTORS = ("local", "ray", "slurm")
 SAMPLERS = ("tpe", "random")
 PRUNERS = ("median", "threshold", "none")
 SUBMITIT_CLUSTERS = ("slurm", "local", "debug")
+LEDGER_JOURNALS = ("wal", "delete")
+"""SQLite journal modes of the ledger (``ledger_journal``; sweep/ledger.py says why)."""
 
 
 class ConfigError(ValueError):
@@ -108,10 +111,12 @@ class ExecutorConfig:
     partition: str = ""
     """slurm: partition ("" = the cluster's default)."""
     timeout_min: float = within(0, default=0.0)
-    """Time limit per job attempt, in minutes; 0 = none. local, ray: an attempt
-    still running then is stopped (its worker killed) and recorded as
-    ``timed_out``, retried while ``max_attempts`` allows; slurm: the job's time
-    limit, which Slurm enforces (required, > 0; conf/executor/slurm.yaml: 240)."""
+    """Time limit per job attempt, in minutes; 0 = none. An attempt still
+    running then is stopped (its worker killed, its Slurm job cancelled) and
+    recorded as ``timed_out``, retried while ``max_attempts`` allows, the same
+    on every executor. It counts from the runner's start in a local worker,
+    from submission under Ray, and from the job's start under Slurm, where it
+    is also the job's Slurm time limit (required, > 0; conf/executor/slurm.yaml: 240)."""
     slurm: dict[str, Any] = field(default_factory=dict)
     """slurm: extra submitit parameters, passed as slurm_KEY=VALUE."""
     poll_seconds: float = within(0, 3600, default=0.0)
@@ -122,7 +127,9 @@ class ExecutorConfig:
 class SearchConfig:
     """An Optuna study instead of the grid (conf/search/, sweep/search.py): one
     job per trial, ``seeds`` seeds stacked in it, the objective the median of
-    their evaluation returns. Ranges are [low, high], both included."""
+    their evaluation returns. Ranges are [low, high], both included; where a
+    range field is declared ``within`` bounds, both ends must lie in them
+    (:func:`check_spans`)."""
 
     enabled: bool = False
     """Run the study (``+experiment=cartpole_search``) instead of ``grid``."""
@@ -151,17 +158,17 @@ class SearchConfig:
     this VM), against ~60 ms for a small Cartpole update at the paper's budget."""
     nets: list[str] = field(default_factory=lambda: ["ann", "snn"])
     """Network types to choose from; a subset of task.nets."""
-    layers: list[int] = field(default_factory=lambda: [1, 4])
-    """Hidden layers, integer range; every layer has the same width (as the paper's grid)."""
-    widths: list[int] = field(default_factory=lambda: [2, 2048])
+    layers: list[int] = within(1, default_factory=lambda: [1, 4])
+    """Hidden layers, integer range, low >= 1; every layer has the same width (as the paper's grid)."""
+    widths: list[int] = within(1, default_factory=lambda: [2, 2048])
     """Neurons per hidden layer, integer range on a log scale; low >= 1."""
-    decay: list[float] = field(default_factory=lambda: [0.0, 0.95])
+    decay: list[float] = within(0, 1, high_open=True, default_factory=lambda: [0.0, 0.95])
     """snn: membrane decay per tick, within [0, 1) (Table 1 uses 0.2)."""
-    threshold: list[float] = field(default_factory=lambda: [0.05, 2.0])
+    threshold: list[float] = within(0, low_open=True, default_factory=lambda: [0.05, 2.0])
     """snn: firing threshold, log scale; low > 0 (Table 1 uses 0.5)."""
     surrogates: list[str] = field(default_factory=lambda: list(SURROGATES))
     """snn: surrogate functions to choose from (rectangular | polynomial | sigmoid | gaussian)."""
-    surrogate_width: list[float] = field(default_factory=lambda: [0.05, 2.0])
+    surrogate_width: list[float] = within(0, low_open=True, default_factory=lambda: [0.05, 2.0])
     """snn: surrogate peak width, log scale; low > 0 (Table 1 uses 0.5)."""
 
 
@@ -257,6 +264,24 @@ def validate(c: SweepConfig) -> None:
         check_ranges(c)
     except ValueError as e:
         raise ConfigError(str(e)) from e
+    _validate_task(c)
+    _validate_grid(c)
+    _validate_ppo(c.ppo)
+    _validate_axes(c)
+    if c.snn.surrogate not in SURROGATES:
+        _bad("snn.surrogate", repr(c.snn.surrogate), SURROGATES)
+    if c.snn.reset not in RESETS:
+        _bad("snn.reset", repr(c.snn.reset), RESETS)
+    _validate_device(c.device)
+    if c.ledger_journal not in LEDGER_JOURNALS:
+        _bad("ledger_journal", repr(c.ledger_journal), LEDGER_JOURNALS)
+    _validate_executor(c.executor)
+    find_runner(c.runner)
+    if c.search.enabled:
+        _validate_search(c)
+
+
+def _validate_task(c: SweepConfig) -> None:
     tasks = options("task")
     if c.task.name not in tasks:
         _bad("task.name", repr(c.task.name), tasks)
@@ -265,6 +290,9 @@ def validate(c: SweepConfig) -> None:
             check_options(c.task.name, dict(c.task.options))
         except ValueError as e:
             raise ConfigError(str(e)) from e
+
+
+def _validate_grid(c: SweepConfig) -> None:
     if not c.grid.nets:
         raise ConfigError(f"grid.nets: empty; allowed: a list of {', '.join(c.task.nets)}")
     for net in c.grid.nets:
@@ -282,7 +310,10 @@ def validate(c: SweepConfig) -> None:
         if tuple(topo) in seen:
             raise ConfigError(f"grid.topologies: {list(topo)} appears twice")
         seen.add(tuple(topo))
-    p = c.ppo
+
+
+def _validate_ppo(p: PPOConfig) -> None:
+    """The constraints between PPO's fields (each field's own range is checked already)."""
     if p.rollouts % p.bptt:
         raise ConfigError(f"ppo.bptt: {p.bptt}; allowed: a divisor of ppo.rollouts={p.rollouts}")
     sequences = p.envs * (p.rollouts // p.bptt)
@@ -291,11 +322,14 @@ def validate(c: SweepConfig) -> None:
                           f"sequences per rollout (ppo.envs x ppo.rollouts / ppo.bptt)")
     if p.lr_min > p.lr_max:
         raise ConfigError(f"ppo.lr_min: {p.lr_min}; allowed: <= ppo.lr_max={p.lr_max}")
-    if c.ppo.checkpoint_interval % c.ppo.rollouts:
-        raise ConfigError(f"ppo.checkpoint_interval: {c.ppo.checkpoint_interval} env steps; allowed: 0 or a "
-                          f"multiple of ppo.rollouts={c.ppo.rollouts} (checkpoints fall right after an update)")
-    if c.ppo.value_scaler_update not in VALUE_SCALER_UPDATES:
-        _bad("ppo.value_scaler_update", repr(c.ppo.value_scaler_update), VALUE_SCALER_UPDATES)
+    if p.checkpoint_interval % p.rollouts:
+        raise ConfigError(f"ppo.checkpoint_interval: {p.checkpoint_interval} env steps; allowed: 0 or a "
+                          f"multiple of ppo.rollouts={p.rollouts} (checkpoints fall right after an update)")
+    if p.value_scaler_update not in VALUE_SCALER_UPDATES:
+        _bad("ppo.value_scaler_update", repr(p.value_scaler_update), VALUE_SCALER_UPDATES)
+
+
+def _validate_axes(c: SweepConfig) -> None:
     for key, values in c.axes.items():
         if key.split(".")[0] not in AXIS_SECTIONS or "." not in key:
             raise ConfigError(f"axes: '{key}'; allowed: a setting under {', '.join(s + '.' for s in AXIS_SECTIONS)}")
@@ -307,20 +341,19 @@ def validate(c: SweepConfig) -> None:
         _validate_variants(c)
     if c.grid.order not in GRID_ORDERS:
         _bad("grid.order", repr(c.grid.order), GRID_ORDERS)
-    if c.snn.surrogate not in SURROGATES:
-        _bad("snn.surrogate", repr(c.snn.surrogate), SURROGATES)
-    if c.snn.reset not in RESETS:
-        _bad("snn.reset", repr(c.snn.reset), RESETS)
-    if not re.fullmatch(r"cpu|cuda(:\d+)?", c.device):
-        _bad("device", repr(c.device), ("cpu", "cuda", "cuda:N"))
-    if c.device.startswith("cuda"):
+
+
+def _validate_device(device: str) -> None:
+    if not re.fullmatch(r"cpu|cuda(:\d+)?", device):
+        _bad("device", repr(device), ("cpu", "cuda", "cuda:N"))
+    if device.startswith("cuda"):
         import torch
 
         if not torch.cuda.is_available():
-            raise ConfigError(f"device: '{c.device}' but no CUDA device is visible here; allowed: cpu")
-    if c.ledger_journal not in ("wal", "delete"):
-        _bad("ledger_journal", repr(c.ledger_journal), ("wal", "delete"))
-    ex = c.executor
+            raise ConfigError(f"device: '{device}' but no CUDA device is visible here; allowed: cpu")
+
+
+def _validate_executor(ex: ExecutorConfig) -> None:
     if ex.name not in EXECUTORS:
         _bad("executor.name", repr(ex.name), EXECUTORS)
     if ex.name == "slurm" and ex.timeout_min <= 0:  # >= 0 is the field's own range
@@ -335,9 +368,6 @@ def validate(c: SweepConfig) -> None:
             importlib.import_module("ray")
         except ImportError as e:
             raise ConfigError(f"executor: ray is not installed ({e}); allowed here: local, slurm") from e
-    find_runner(c.runner)
-    if c.search.enabled:
-        _validate_search(c)
 
 
 def _validate_variants(c: SweepConfig) -> None:
@@ -382,15 +412,24 @@ def _validate_search(c: SweepConfig) -> None:
             _bad("search.nets", f"'{net}' (task {c.task.name})", c.task.nets)
     if not s.surrogates or any(f not in SURROGATES for f in s.surrogates):
         raise ConfigError(f"search.surrogates: {s.surrogates}; allowed: a list of {', '.join(SURROGATES)}")
-    ranges = {"layers": (lambda lo, hi: lo >= 1, "low >= 1"),
-              "widths": (lambda lo, hi: lo >= 1, "low >= 1"),
-              "decay": (lambda lo, hi: lo >= 0 and hi < 1, "within [0, 1)"),
-              "threshold": (lambda lo, hi: lo > 0, "low > 0"),
-              "surrogate_width": (lambda lo, hi: lo > 0, "low > 0")}
-    for key, (ok, rule) in ranges.items():
-        r = list(getattr(s, key))
-        if len(r) != 2 or r[0] > r[1] or not ok(*r):
-            raise ConfigError(f"search.{key}: {r}; allowed: [low, high], low <= high, {rule}")
+    check_spans(s, "search.")
+
+
+def check_spans(obj, prefix: str = "") -> None:
+    """ConfigError for the first [low, high] field of ``obj`` (a list-valued
+    field declared ``within`` bounds) that is not two values, low <= high,
+    both within the bounds: the ranges of a search space, written once next
+    to their fields as the scalar ranges are."""
+    for f in dataclasses.fields(obj):
+        rng, value = f.metadata.get("range"), getattr(obj, f.name)
+        if rng is None or not isinstance(value, list):
+            continue
+        low, high, low_open, high_open = rng
+        inside = all((low is None or (v > low if low_open else v >= low))
+                     and (high is None or (v < high if high_open else v <= high)) for v in value)
+        if len(value) != 2 or value[0] > value[1] or not inside:
+            rule = describe_range(rng) if high is not None else f"low {describe_range(rng)}"
+            raise ConfigError(f"{prefix}{f.name}: {list(value)}; allowed: [low, high], low <= high, {rule}")
 
 
 def find_runner(path: str) -> None:
@@ -409,21 +448,23 @@ def find_runner(path: str) -> None:
                           "e.g. runners:run_group")
 
 
-def resolve_runner(path: str):
-    """Import a "module:function" string; ConfigError naming `runner` if it fails."""
+def resolve_runner(path: str, what: str = "runner"):
+    """Import a "module:function" string (the runner, or a job's hook); ConfigError
+    naming ``what`` if it fails. Either is called as fn(x, on_update=...)."""
     mod, sep, fn = path.partition(":")
     if not sep or not mod or not fn:
-        raise ConfigError(f"runner: '{path}'; allowed: a 'module:function' string, e.g. runners:run_group")
+        raise ConfigError(f"{what}: '{path}'; allowed: a 'module:function' string, e.g. runners:run_group")
     try:
         obj = getattr(importlib.import_module(mod), fn)
     except Exception as e:  # ImportError, AttributeError, or the module failing to import
-        raise ConfigError(f"runner: cannot import '{path}' ({type(e).__name__}: {_one_line(e)})") from e
+        raise ConfigError(f"{what}: cannot import '{path}' ({type(e).__name__}: {_one_line(e)})") from e
     if not callable(obj):
-        raise ConfigError(f"runner: '{path}' is not callable")
+        raise ConfigError(f"{what}: '{path}' is not callable")
     try:
         inspect.signature(obj).bind(None, on_update=None)
     except TypeError as e:
-        raise ConfigError(f"runner: '{path}' cannot be called as fn(spec, on_update=...) ({e}); "
+        example = "fn(spec, on_update=...)" if what == "runner" else "fn(args, on_update=...)"
+        raise ConfigError(f"{what}: '{path}' cannot be called as {example} ({e}); "
                           "allowed: a job callable such as runners:run_group") from e
     except ValueError:
         pass  # no signature to read (some builtins): left to the first job

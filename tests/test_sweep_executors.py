@@ -54,9 +54,10 @@ def test_placement_splits_cores_and_gpus(monkeypatch):
 
     from sweep import executors
     from sweep.config import load
-    from sweep.expand import seeds_per_job
+    from sweep.executors import base
+    from sweep.plan import seeds_per_job
 
-    monkeypatch.setattr(executors, "cores", lambda: 16)
+    monkeypatch.setattr(base, "cores", lambda: 16)
     cpu = load(["+experiment=cartpole_grid"])
     assert executors.placement(cpu, 1200) == executors.Placement(16, 1, ["cpu"] * 16)
     assert executors.placement(cpu, 4) == executors.Placement(4, 4, ["cpu"] * 4)
@@ -96,6 +97,18 @@ def test_submitit_job_killed_is_retried(tmp_path):
     failure) is a dead worker: retried, and the sweep completes."""
     rows = _fault_once(tmp_path, "die_once", ["executor=slurm", "executor.cluster=local", "executor.workers=2"])
     assert [(a, o) for a, o, _ in rows] == [(1, "worker_died"), (2, "ok")]
+
+
+def test_submitit_attempt_past_the_time_limit_is_timed_out_as_on_the_other_executors(tmp_path):
+    """executor.timeout_min under submitit (its local cluster: the Slurm code
+    path as subprocesses here): the same ledger outcome as the local pool and
+    Ray, timed_out, then the retry completes. The limit counts from the job's
+    start, which includes a fresh interpreter's imports here (~2 s): 0.25 min
+    is generous for them and far below the 600 s hang."""
+    rows = _fault_once(tmp_path, "hang_once", ["executor=slurm", "executor.cluster=local", "executor.workers=2",
+                                               "executor.timeout_min=0.25"])
+    assert [(a, o) for a, o, _ in rows] == [(1, "timed_out"), (2, "ok")]
+    assert "executor.timeout_min=0.25" in rows[0][2]
 
 
 @pytest.mark.slow  # >= 1 min by construction (the limit); the local executor's twin runs by default
