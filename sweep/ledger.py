@@ -26,14 +26,14 @@ from pathlib import Path
 from typing import Any, Iterable
 from urllib.parse import quote
 
+from runners.record import RECORD_FIELDS
 from sweep.outcome import Outcome
 from sweep.plan import Job, Run
 
 FILENAME = "ledger.sqlite"
 
-RESULT_KEYS = ("seed", "status", "reason", "eval_return", "eval_return_best", "eval_loss", "train_seconds",
-               "eval_seconds", "n_params", "device", "metrics", "curve")
-"""Exactly the keys of one result record of ``runners.run_group`` (docs/ledger.md)."""
+RESULT_KEYS = RECORD_FIELDS
+"""Exactly the keys of one result record of ``runners.run_group`` (runners.record.RunRecord, docs/ledger.md)."""
 
 SCHEMA = """
 BEGIN;
