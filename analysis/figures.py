@@ -26,8 +26,8 @@ LAYER_COLOURS = {1: "tab:green", 2: "tab:blue", 4: "tab:purple"}
 """Colour per number of hidden layers, as the paper's Figs. 5-7."""
 OTHER_COLOUR = "tab:gray"
 
-NET_TITLES = {"ann": "ANN", "snn": "SNN", "popsan": "PopSAN", "sg": "SG", "sg_wide": "SG at LSG's width", "lsg": "LSG",
-              "lsg_fixed": "LSG, fixed width"}
+NET_TITLES = {"ann": "ANN", "snn": "SNN", "popsan": "PopSAN", "popsan_authors": "PopSAN (authors' PPO)",
+              "sg": "SG", "sg_wide": "SG at LSG's width", "lsg": "LSG", "lsg_fixed": "LSG, fixed width"}
 TASK_TITLES = {"cartpole": "Cartpole", "ant": "Ant", "ant_v4": "Ant-v4",
                "tracking": "Multimodal tracking"}
 

@@ -30,7 +30,7 @@ LOSS_TASKS = frozenset({"tracking"})
 TASK_ORDER = ("cartpole", "ant", "ant_v4", "tracking")
 """Report order of the known tasks; unknown tasks follow alphabetically."""
 
-NET_ORDER = ("ann", "snn", "popsan", "sg", "sg_wide", "lsg_fixed", "lsg")
+NET_ORDER = ("ann", "snn", "popsan_authors", "popsan", "sg", "sg_wide", "lsg_fixed", "lsg")
 """Panel order of the known network types; unknown ones follow alphabetically."""
 
 SCORED_STATUSES = ("ok", "diverged")

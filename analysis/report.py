@@ -40,7 +40,7 @@ from analysis.load import (FINISHED_STATUSES, Sweep, complete_seed_rounds, first
 
 PNG_DPI = 110
 
-COMPARISONS = (("snn", "ann"), ("lsg", "sg"), ("snn", "popsan"),
+COMPARISONS = (("snn", "ann"), ("lsg", "sg"), ("snn", "popsan"), ("snn", "popsan_authors"),
                # the tracking ablation, one change per step (runners/tracking.py)
                ("sg_wide", "sg"), ("lsg_fixed", "sg_wide"), ("lsg", "lsg_fixed"))
 """(x, y) net pairs for the probability that x beats y, where both are present."""

@@ -42,6 +42,8 @@ CONF_DIR = _conf_dir()
 DEFAULT_RUNNER = "runners:run_group"
 GRID_ORDERS = ("rounds", "longest")
 AXIS_SECTIONS = ("ppo", "snn", "popsan")
+CRITIC_OF_ITS_OWN = ("popsan",)
+"""Nets whose critic shares no layer with the actor (``ppo.critic_learning_rate`` applies to them)."""
 """Where an extra grid axis (-m KEY=A,B) may point: the job spec's setting sections."""
 MAX_SEEDS = 10_000
 """Seeds per cell at most: a typo such as seeds=100000000 is an error, not a
@@ -173,6 +175,20 @@ class SearchConfig:
 
 
 @dataclass
+class ArmConfig:
+    """A named variant of a network type: an entry of ``grid.nets`` that trains
+    ``net`` with some settings of its own (e.g. PopSAN under its authors' PPO
+    beside PopSAN under ours). Its runs carry the arm's name as their net."""
+
+    net: str = MISSING
+    """The network type it trains, an entry of ``task.nets``."""
+    settings: dict[str, Any] = field(default_factory=dict)
+    """Sections of the job spec (ppo, snn, popsan) -> the fields this arm sets;
+    every other field is the sweep's. A whole preset fits too, e.g. in an
+    experiment's defaults ``- /ppo@arms.NAME.settings.ppo: popsan_authors``."""
+
+
+@dataclass
 class SweepConfig:
     """One sweep: a grid of training runs, where they run and where results go."""
 
@@ -207,6 +223,11 @@ class SweepConfig:
     """Extra grid axes: a setting under ppo., snn. or popsan. -> its values; the
     grid runs once per combination, in one folder and one ledger, each value
     part of its runs' identity (``python -m sweep -m snn.surrogate=a,b``)."""
+    arms: dict[str, Any] = field(default_factory=dict)
+    """Named network variants that ``grid.nets`` may list beside ``task.nets``:
+    name -> an :class:`ArmConfig` (typed by :func:`load`: Hydra cannot add a
+    key to a dict of dataclasses from the command line); their settings are
+    part of the sweep's identity."""
     checkpoints: bool = False
     """Save each job's trained members under SWEEP/checkpoints/JOB_ID.pt."""
     ledger_journal: str = "wal"
@@ -245,6 +266,7 @@ def load(overrides: list[str]) -> SweepConfig:
         obj = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(SweepConfig), cfg))
     except Exception as e:
         raise ConfigError(_one_line(e)) from e
+    obj.arms = {str(name): _arm(str(name), value) for name, value in obj.arms.items()}
     validate(obj)
     return obj
 
@@ -267,6 +289,13 @@ def validate(c: SweepConfig) -> None:
     _validate_task(c)
     _validate_grid(c)
     _validate_ppo(c.ppo)
+    if c.ppo.critic_learning_rate > 0:
+        shared = [n for n in c.grid.nets if n in c.task.nets and n not in CRITIC_OF_ITS_OWN]
+        if shared:
+            raise ConfigError(f"ppo.critic_learning_rate: {c.ppo.critic_learning_rate} for {', '.join(shared)}; "
+                              f"allowed: 0 (the nets' actor and critic share a trunk), or only nets "
+                              f"{', '.join(CRITIC_OF_ITS_OWN)} in grid.nets")
+    _validate_arms(c)
     _validate_axes(c)
     if c.snn.surrogate not in SURROGATES:
         _bad("snn.surrogate", repr(c.snn.surrogate), SURROGATES)
@@ -293,11 +322,12 @@ def _validate_task(c: SweepConfig) -> None:
 
 
 def _validate_grid(c: SweepConfig) -> None:
+    nets = [*c.task.nets, *c.arms]
     if not c.grid.nets:
-        raise ConfigError(f"grid.nets: empty; allowed: a list of {', '.join(c.task.nets)}")
+        raise ConfigError(f"grid.nets: empty; allowed: a list of {', '.join(nets)}")
     for net in c.grid.nets:
-        if net not in c.task.nets:
-            _bad("grid.nets", f"'{net}' (task {c.task.name})", c.task.nets)
+        if net not in nets:
+            _bad("grid.nets", f"'{net}' (task {c.task.name})", nets)
     if len(set(c.grid.nets)) != len(c.grid.nets):
         raise ConfigError(f"grid.nets: duplicate entries in {c.grid.nets}")
     if not c.grid.topologies:
@@ -310,6 +340,64 @@ def _validate_grid(c: SweepConfig) -> None:
         if tuple(topo) in seen:
             raise ConfigError(f"grid.topologies: {list(topo)} appears twice")
         seen.add(tuple(topo))
+
+
+def _arm(name: str, value: Any) -> ArmConfig:
+    """An ``arms`` entry as its dataclass; ConfigError naming a key it does not have."""
+    allowed = [f.name for f in dataclasses.fields(ArmConfig)]
+    if not isinstance(value, dict) or set(value) - set(allowed) or "net" not in value:
+        extra = sorted(set(value) - set(allowed)) if isinstance(value, dict) else []
+        raise ConfigError(f"arms.{name}{'.' + extra[0] if extra else ''}: allowed: a mapping with net "
+                          f"(a net of the task) and optionally settings")
+    if not isinstance(value.get("settings", {}), dict):
+        raise ConfigError(f"arms.{name}.settings: allowed: a mapping of sections ({', '.join(AXIS_SECTIONS)})")
+    return ArmConfig(net=str(value["net"]), settings=dict(value.get("settings", {})))
+
+
+def arm_config(c: SweepConfig, name: str) -> SweepConfig:
+    """The sweep as arm ``name`` runs it: its settings merged over the sweep's
+    sections and ``grid.nets`` = [its net]. ConfigError for a setting that
+    does not exist or has the wrong type."""
+    import copy
+
+    arm = c.arms[name]
+    v = copy.deepcopy(c)
+    v.arms, v.grid.nets = {}, [arm.net]
+    for section, values in arm.settings.items():
+        if section not in AXIS_SECTIONS or not isinstance(values, dict):
+            raise ConfigError(f"arms.{name}.settings.{section}: allowed: sections "
+                              f"{', '.join(AXIS_SECTIONS)}, each a mapping of its fields")
+        try:
+            merged = OmegaConf.merge(OmegaConf.structured(getattr(v, section)), values)
+            setattr(v, section, OmegaConf.to_object(merged))
+        except Exception as e:
+            raise ConfigError(f"arms.{name}.settings.{section}: {_one_line(e)}") from e
+    return v
+
+
+def arm_changes(c: SweepConfig, name: str) -> str:
+    """What arm ``name`` sets differently from the sweep, as 'ppo.envs=10, ...'."""
+    v = arm_config(c, name)
+    return ", ".join(f"{section}.{f.name}={getattr(getattr(v, section), f.name)}"
+                     for section in AXIS_SECTIONS
+                     for f in dataclasses.fields(getattr(c, section))
+                     if getattr(getattr(v, section), f.name) != getattr(getattr(c, section), f.name))
+
+
+def _validate_arms(c: SweepConfig) -> None:
+    """Each arm: a fresh name for a known net, and settings that make a valid sweep."""
+    for name, arm in c.arms.items():
+        if name in c.task.nets or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", name):
+            raise ConfigError(f"arms.{name}: allowed: a name of letters, digits and _ that is not "
+                              f"already a net of task {c.task.name} ({', '.join(c.task.nets)})")
+        if arm.net not in c.task.nets:
+            _bad(f"arms.{name}.net", repr(arm.net), c.task.nets)
+        try:
+            validate(arm_config(c, name))
+        except ConfigError as e:
+            raise ConfigError(f"{e} (in arm {name})") from e
+    if c.arms and c.search.enabled:
+        raise ConfigError("arms: a search chooses its own settings; allowed: arms on a grid (search.enabled=false)")
 
 
 def _validate_ppo(p: PPOConfig) -> None:

@@ -8,7 +8,7 @@ import time
 from pathlib import Path
 
 from sweep import session
-from sweep.config import SweepConfig
+from sweep.config import SweepConfig, arm_changes
 from sweep.dispatch import Feed, dispatch
 from sweep.executors import placement
 from sweep.ledger import FILENAME
@@ -71,7 +71,9 @@ def print_plan(cfg: SweepConfig, runs: list[Run], jobs: list[Job], finished: set
         n = len(variants(cfg))
         print("axes: " + "; ".join(f"{k} in [{', '.join(map(str, v))}]" for k, v in sorted(cfg.axes.items()))
               + f" -> {n} variants x {len(runs) // n} runs")
-    print(f"jobs: {len(runs)}")
+    for name in cfg.arms:
+        print(f"arm {name}: {cfg.arms[name].net} with " + (arm_changes(cfg, name) or "the sweep's settings"))
+    print(f"runs: {len(runs)}")
     print(f"grouping: {k} seed{'s' * (k != 1)} per job (seeds_per_job={cfg.seeds_per_job or 'auto'}, "
           f"device {cfg.device}) -> {total_jobs} jobs of (task, net, topology)")
     if ledger_path.exists():

@@ -15,7 +15,7 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-from sweep.config import SweepConfig
+from sweep.config import SweepConfig, arm_config
 
 
 @dataclass(frozen=True)
@@ -68,7 +68,7 @@ class Job:
         the network type's cost per weight."""
         widths = [8, *self.topology, 8]
         weights = sum(a * b for a, b in zip(widths, widths[1:])) + 1000
-        return len(self.seeds) * weights * NET_COST.get(self.net, 1.0)
+        return len(self.seeds) * weights * NET_COST.get(self.spec.get("net", self.net), 1.0)
 
 
 NET_COST = {"snn": 2.0, "popsan": 3.0, "sg": 2.0, "sg_wide": 2.0, "lsg": 2.0, "lsg_fixed": 2.0}
@@ -152,8 +152,11 @@ def expand(cfg: SweepConfig, finished: set[str] = frozenset()) -> list[Job]:
 
 
 def job_spec(cfg: SweepConfig, net: str, topology, seeds: list[int], variant=()) -> dict[str, Any]:
-    """The RunSpec dict of one job, with its variant's axis values set; device
-    and threads are filled in at dispatch."""
+    """The RunSpec dict of one job, with its arm's settings (``net`` an arm:
+    the arm's net and sections) and its variant's axis values set; device and
+    threads are filled in at dispatch."""
+    if net in cfg.arms:
+        cfg, net = arm_config(cfg, net), cfg.arms[net].net
     spec = {
         "task": cfg.task.name,
         "net": net,
@@ -190,6 +193,11 @@ def settings(cfg: SweepConfig) -> dict[str, Any]:
     for key in cfg.axes:  # an axis varies within the sweep; more values later add runs
         _set_dotted(spec, key, "<axis>")
     spec["runner"] = cfg.runner
+    if cfg.arms:  # only where there are arms: older sweeps keep their settings as they were
+        spec["arms"] = {name: job_spec(cfg, name, (), []) for name in sorted(cfg.arms)}
+        for arm in spec["arms"].values():
+            for key in ("topology", "seeds", "device", "threads", "checkpoint", "task", "task_options"):
+                arm.pop(key)
     if cfg.search.enabled:  # the study's space and rules; its budget may grow
         spec["search"] = {k: v for k, v in dataclasses.asdict(cfg.search).items() if k != "n_trials"}
         spec["search"]["seeds"] = cfg.seeds  # a trial's value is the median over these

@@ -208,12 +208,30 @@ def test_antv4_popsan_experiments_compose():
     from sweep.config import load
     from sweep.plan import grid_runs
 
+    from sweep.config import arm_config
+    from sweep.plan import job_spec
+
     full = load(["+experiment=antv4_popsan"])
-    assert full.task.name == "ant_v4" and full.grid.nets == ["snn", "popsan"] and full.seeds == 20
+    assert full.task.name == "ant_v4" and full.grid.nets == ["snn", "popsan_authors", "popsan"] and full.seeds == 20
     assert sorted(len(t) for t in full.grid.topologies) == [1, 1, 2, 2]
     assert full.ppo.envs == 4096 and full.ppo.updates == 500 and full.ppo.mini_batches == 2
     assert full.ppo.value_loss_scale == 1.0 and full.ppo.grad_norm_clip == 0.0
-    assert len(grid_runs(full)) == 2 * 4 * 20
+    assert len(grid_runs(full)) == 3 * 4 * 20
+    # The baseline arm: PopSAN under its authors' recipe (conf/ppo/popsan_authors.yaml), the
+    # values of popsan_drl/popsan_ppo/ppo_cuda_norm.py; everything else is the sweep's.
+    authors = arm_config(full, "popsan_authors")
+    expected = dict(envs=10, rollouts=1000, updates=1000, learning_epochs=25, mini_batches=100, shuffle=True,
+                    learning_rate=1e-5, critic_learning_rate=1e-4, kl_target=0.0, grad_norm_clip=0.0,
+                    ratio_clip=0.2, value_clip=0.0, entropy_scale=0.001, value_loss_scale=0.5,
+                    reward_scale=1.0, state_scaler=False, value_scaler=False, discount=0.99, gae_lambda=0.95)
+    assert {k: getattr(authors.ppo, k) for k in expected} == expected
+    assert authors.popsan.critic == [] and authors.popsan.log_std_init == -0.5
+    assert {k: v for k, v in vars(authors.popsan).items() if k not in ("critic", "log_std_init")} == \
+        {k: v for k, v in vars(full.popsan).items() if k not in ("critic", "log_std_init")}
+    spec = job_spec(full, "popsan_authors", (256, 256), [3])
+    assert spec["net"] == "popsan" and spec["ppo"]["learning_epochs"] == 25 and spec["popsan"]["critic"] == []
+    ours = job_spec(full, "popsan", (256, 256), [3])
+    assert ours["net"] == "popsan" and ours["ppo"] == job_spec(full, "snn", (256, 256), [3])["ppo"]
     quick = load(["+experiment=antv4_popsan_quick"])
     assert quick.grid.nets == full.grid.nets and {len(t) for t in quick.grid.topologies} == {1, 2}
     # Only the budget is reduced: PPO's other settings and PopSAN's constants are the full one's.
@@ -221,6 +239,10 @@ def test_antv4_popsan_experiments_compose():
     assert {k: v for k, v in vars(quick.ppo).items() if k not in budget} == \
         {k: v for k, v in vars(full.ppo).items() if k not in budget}
     assert quick.popsan == full.popsan and quick.snn == full.snn
+    q_authors = arm_config(quick, "popsan_authors")
+    assert q_authors.ppo.updates == 8 and q_authors.popsan == authors.popsan
+    assert {k: v for k, v in vars(q_authors.ppo).items() if k not in budget} == \
+        {k: v for k, v in vars(authors.ppo).items() if k not in budget}
 
 
 def test_tiny_antv4_popsan_sweep_end_to_end(tmp_path):
@@ -228,6 +250,9 @@ def test_tiny_antv4_popsan_sweep_end_to_end(tmp_path):
     root = Path(__file__).resolve().parents[1]
     cmd = [sys.executable, "-m", "sweep", "+experiment=antv4_popsan", "seeds=1", "grid.topologies=[[8],[8,8]]",
            "ppo.envs=8", "ppo.updates=2", "ppo.eval_envs=2", "popsan.critic=[16,16]",
+           "arms.popsan_authors.settings.ppo.rollouts=20", "arms.popsan_authors.settings.ppo.updates=2",
+           "arms.popsan_authors.settings.ppo.mini_batches=4", "arms.popsan_authors.settings.ppo.learning_epochs=2",
+           "arms.popsan_authors.settings.ppo.checkpoint_interval=20",
            "+task.options.max_episode_steps=50", "+task.options.nthread=1",
            "executor.workers=1", "executor.threads_per_worker=1", "progress=false",
            f"results_dir={tmp_path}/s"]
@@ -237,7 +262,8 @@ def test_tiny_antv4_popsan_sweep_end_to_end(tmp_path):
     with sqlite3.connect(tmp_path / "s" / "ledger.sqlite") as db:
         rows = db.execute("SELECT net, layers, status, eval_return FROM runs ORDER BY net, layers").fetchall()
     assert [(n, lay, st) for n, lay, st, _ in rows] == [
-        ("popsan", 1, "ok"), ("popsan", 2, "ok"), ("snn", 1, "ok"), ("snn", 2, "ok")]
+        ("popsan", 1, "ok"), ("popsan", 2, "ok"), ("popsan_authors", 1, "ok"), ("popsan_authors", 2, "ok"),
+        ("snn", 1, "ok"), ("snn", 2, "ok")]
     assert all(math.isfinite(r[3]) for r in rows)
     report = (tmp_path / "s" / "report.md").read_text()
     assert "our SNN against each PopSAN arm, difference and ratio of medians" in report

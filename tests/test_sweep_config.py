@@ -98,7 +98,7 @@ def test_dry_run_prints_and_writes_nothing(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["+experiment=cartpole_grid", "dry_run=true", "seeds_per_job=4"]) == 0
     out = capsys.readouterr().out.splitlines()
-    assert "jobs: 1200" in out
+    assert "runs: 1200" in out
     assert any("4 seeds per job" in line and "300 jobs" in line for line in out)
     assert any(line.strip().startswith("cartpole.") for line in out)
     assert list(tmp_path.iterdir()) == []
@@ -156,6 +156,15 @@ BAD = [
     (["runner=os:sep"], "runner"),
     (["+task.options.foo=1"], "task.options.foo"),     # each task's options have a schema
     (["task=ant", "+task.options.max_force=1"], "task.options.max_force"),
+    # named arms: a grid.nets entry that is a known net with settings of its own
+    (["+arms.wide.net=lsg"], "arms.wide.net"),
+    (["+arms.ann.net=snn"], "arms.ann"),
+    (["+arms.x.net=snn", "+arms.x.settings.ppo.mini_batches=7"], "(in arm x)"),
+    (["+arms.x.net=snn", "+arms.x.settings.task.foo=1"], "arms.x.settings.task"),
+    (["+arms.x.net=snn", "+arms.x.settings.ppo.nope=1"], "arms.x.settings.ppo"),
+    (["+arms.x.net=snn", "+arms.x.settings.ppo.envs=lots"], "arms.x.settings.ppo"),
+    (["ppo.critic_learning_rate=1e-3"], "ppo.critic_learning_rate"),
+    (["ppo.critic_learning_rate=-1"], "ppo.critic_learning_rate"),
 ] + ([(["executor=slurm"], "executor.cluster")] if shutil.which("sbatch") is None else [])  # no Slurm here
 
 
@@ -175,7 +184,7 @@ def test_python_dash_m_sweep_exit_codes(tmp_path):
     assert bad.returncode == 2 and "seeds" in bad.stderr and not (tmp_path / "s").exists()
     dry = subprocess.run([sys.executable, "-m", "sweep", "+experiment=ant_grid", "dry_run=true"],
                          cwd=tmp_path, env=env, capture_output=True, text=True)
-    assert dry.returncode == 0 and "jobs: 1200" in dry.stdout.splitlines()
+    assert dry.returncode == 0 and "runs: 1200" in dry.stdout.splitlines()
     assert list(tmp_path.iterdir()) == []
 
 
@@ -247,3 +256,28 @@ def test_cfg_job_prints_the_composed_config_or_one_package(capsys):
     assert "name: smoke" in capsys.readouterr().out
     assert main(["+experiment=smoke", "--cfg", "job", "--package", "ppo.envs"]) == 0
     assert capsys.readouterr().out.strip() == "16"
+
+
+def test_an_arm_is_a_net_with_settings_of_its_own_in_ids_spec_and_identity():
+    """grid.nets may name an arm: its runs carry the arm's name, its jobs train the arm's net with
+    its settings merged over the sweep's, and its settings are part of the sweep's identity (a
+    sweep without arms keeps the identity it always had, so older ledgers resume)."""
+    from sweep.plan import expand, job_spec, settings
+
+    plain = load(["+experiment=smoke"])
+    cfg = load(["+experiment=smoke", "grid.nets=[ann,snn,snn_slow]", "+arms.snn_slow.net=snn",
+                "+arms.snn_slow.settings.ppo.learning_rate=1e-5", "+arms.snn_slow.settings.snn.ticks=2"])
+    assert "arms" not in settings(plain) and settings(plain) == settings(load(["+experiment=smoke", "grid.nets=[ann,snn]"]))
+    jobs = [j for j in expand(cfg) if j.net == "snn_slow"]
+    assert jobs and all(".snn_slow." in j.job_id for j in jobs)
+    spec = jobs[0].spec
+    assert spec["net"] == "snn" and spec["ppo"]["learning_rate"] == 1e-5 and spec["snn"]["ticks"] == 2
+    base = job_spec(cfg, "snn", jobs[0].topology, jobs[0].seeds)
+    assert {k: v for k, v in spec["ppo"].items() if k != "learning_rate"} == \
+        {k: v for k, v in base["ppo"].items() if k != "learning_rate"}
+    assert base["ppo"]["learning_rate"] == plain.ppo.learning_rate  # the plain net is untouched
+    ident = settings(cfg)
+    assert ident["arms"]["snn_slow"]["ppo"]["learning_rate"] == 1e-5
+    other = load(["+experiment=smoke", "grid.nets=[ann,snn,snn_slow]", "+arms.snn_slow.net=snn",
+                  "+arms.snn_slow.settings.ppo.learning_rate=2e-5", "+arms.snn_slow.settings.snn.ticks=2"])
+    assert settings(other) != ident

@@ -27,3 +27,8 @@ executor:
 task:
   options:
     nthread: 1            # one MuJoCo thread per worker: two workers share the two cores
+arms:
+  popsan_authors:
+    settings:
+      ppo:                # the authors' recipe at this budget: 10 x 1000 x 8 = 80 k transitions
+        updates: 8        # their 1000
