@@ -46,9 +46,11 @@ COMPARISONS = (("snn", "ann"), ("lsg", "sg"), ("snn", "popsan"), ("snn", "popsan
 """(x, y) net pairs for the probability that x beats y, where both are present."""
 
 BOOTSTRAP_REPS = 2000
-PERMUTATIONS = 10000
+DEPTH_RESAMPLES = 10000
+"""Bootstrap replicates of the depth test: more than an interval's, since a
+p-value's floor is 1 / (1 + replicates)."""
 SEED = 0
-"""Seed of every bootstrap and permutation test: same ledger, same report."""
+"""Seed of every bootstrap (intervals and the depth test): same ledger, same report."""
 
 
 @dataclass
@@ -468,18 +470,22 @@ DEPTH_TEST_NOTE = (
     "median(1 layer), in better-is-positive units, with strata of equal width "
     "(`width`: deeper nets also have more parameters) or of matched parameter count "
     "(`params`, half-decade bins: the 1-layer nets are wider; the paper's Fig. 5 "
-    "reading). p: one-sided permutation test "
-    "({permutations} permutations, seed {seed}) that shuffles the 1-layer / "
-    "deeper labels within each stratum, against the direction the paper claims for "
-    "that net; its floor is 1/{floor}. The `claim` row is the "
-    "intersection-union test of both directions (p = the larger p). Shuffling labels "
-    "assumes that 1-layer and deeper runs are exchangeable, not only equally good: where "
-    "one side spreads more (ANNs vs SNNs here) it rejects too often, so the claim table "
-    "above, whose verdicts rest on a bootstrap of medians within each cell, is the one to read.")
+    "reading). p: one-sided stratified-bootstrap test ({resamples} resamples, seed {seed}) of "
+    "H0 'the effect is 0 or of the sign opposite to the paper's claim for that net' "
+    "(deeper: effect <= 0; shallower: effect >= 0), a hypothesis on medians only: under it "
+    "1-layer and deeper runs may differ in spread and shape (ANNs and SNNs differ most in "
+    "spread). The 1-layer and the deeper runs of each stratum are resampled separately; "
+    "p = (1 + resamples whose effect is on H0's side, 0 included) / (1 + {resamples}), so its "
+    "floor is 1/{floor}, and p < 0.05 when the one-sided 95% percentile interval of the effect "
+    "excludes 0. Its level is approximate, on the safe side: with equal medians and 1-layer "
+    "runs up to 3x as spread it rejects in 3-4% of simulated null datasets at 0.05 "
+    "(tests/test_analysis_stats.py), where shuffling the depth labels, a test of equal "
+    "distributions, rejected in up to 20%. The `claim` row is the intersection-union test "
+    "of both directions (p = the larger p).")
 
 
 def _depth_test(b: _Builder, sec: _Section):
-    depth = stats.depth_claim_test(sec.runs, permutations=PERMUTATIONS, seed=SEED)
+    depth = stats.depth_claim_test(sec.runs, resamples=DEPTH_RESAMPLES, seed=SEED)
     if depth.empty:
         return
     claim = "'SNNs do best with 1 layer, ANNs with more'" if "ann" in sec.nets \
@@ -487,7 +493,7 @@ def _depth_test(b: _Builder, sec: _Section):
     b.table(depth.drop(columns=["task"]), f"{sec.key}_depth_test",
             f"{sec.title}: test of {claim}",
             digits={"strata": 0, "p": 4})
-    b.para(DEPTH_TEST_NOTE.format(permutations=PERMUTATIONS, seed=SEED, floor=PERMUTATIONS + 1))
+    b.para(DEPTH_TEST_NOTE.format(resamples=DEPTH_RESAMPLES, seed=SEED, floor=DEPTH_RESAMPLES + 1))
 
 
 def _runtime(b: _Builder, sweep: Sweep):

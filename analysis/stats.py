@@ -199,57 +199,97 @@ def median_gap(
 
 
 # ---------------------------------------------------------------------------
-# Permutation test of a depth effect
+# Bootstrap test of a depth effect
 
 
-def depth_effect(strata: Sequence[tuple[np.ndarray, np.ndarray]]) -> float:
+def depth_effect(strata: Sequence[tuple[np.ndarray, np.ndarray]]) -> np.ndarray | float:
     """Mean over strata of median(deeper) - median(one layer).
 
-    ``strata[s] = (shallow: [n_s], deep: [m_s])``: the scores of the 1-layer
-    and of the deeper (2 and 4 layer) networks of one width s. Larger-is-better
-    scores: a positive effect means deeper is better.
+    ``strata[s] = (shallow: [..., n_s], deep: [..., m_s])``: the scores of the
+    1-layer and of the deeper (2 and 4 layer) networks of one width s.
+    Larger-is-better scores: a positive effect means deeper is better. Medians
+    reduce the last axis, so leading axes (bootstrap replicates) broadcast:
+    ``[...]``. ``depth_effect([([1, 2, 3], [5, 6]), ([0, 0], [0, 1])]) == 2.0``
+    ((3.5 + 0.5) / 2).
     """
-    return float(np.mean([np.median(d) - np.median(s) for s, d in strata]))
+    out = np.mean([np.median(np.asarray(d, float), -1) - np.median(np.asarray(s, float), -1)
+                   for s, d in strata], axis=0)
+    return float(out) if np.ndim(out) == 0 else out
 
 
-def depth_permutation_test(
+def depth_bootstrap_test(
     strata: Sequence[tuple[np.ndarray, np.ndarray]],
     alternative: str,
-    permutations: int = 10000,
+    resamples: int = 10000,
     seed: int = 0,
 ) -> tuple[float, float]:
-    """Stratified permutation test of :func:`depth_effect`; ``(effect, p)``.
+    """One-sided stratified-bootstrap test of :func:`depth_effect`; ``(effect, p)``.
 
-    Null hypothesis: within each width the depth does not matter, so the
-    1-layer / deeper labels are exchangeable among that width's runs. Labels
-    are permuted within each stratum (width) only, which keeps the width
-    effect out of the test. ``alternative``: ``"deeper"`` (H1: effect > 0,
-    deeper is better) or ``"shallower"`` (H1: effect < 0, one layer is
-    better). ``p = (1 + #{effect_perm at least as extreme}) / (1 + permutations)``,
-    an exact-size Monte Carlo p-value. ``strata[s] = (shallow: [n_s], deep: [m_s])``.
+    ``strata[s] = (shallow: [n_s], deep: [m_s])``. Let theta be the depth
+    effect of the population the runs are drawn from: the mean over strata of
+    median(deeper runs) - median(1-layer runs). ``alternative="deeper"``
+    tests H0: theta <= 0 against H1: theta > 0 (deeper is better);
+    ``"shallower"`` tests H0: theta >= 0 against H1: theta < 0. H0 is a
+    statement about medians only: the two depths may differ in spread and
+    shape under it. That is the point: ANNs and SNNs differ most in spread,
+    and a permutation test of shuffled depth labels, which tests "the
+    labels are exchangeable" (equal distributions), rejects a null of equal
+    medians with unequal spreads far too often (one layer 2x as spread:
+    13.5% of null datasets at 0.05, 3x: 20.5%; this test: 4.0% and 3.5%;
+    tests/test_analysis_stats.py).
+
+    Method: :func:`stratified_bootstrap` resamples, with replacement, the
+    1-layer runs and the deeper runs of each stratum independently (each
+    depth keeps its own spread) and recomputes the effect;
+    ``p = (1 + #{effect* on the null side of 0}) / (1 + resamples)``, where
+    the null side is ``effect* <= 0`` for ``"deeper"`` and ``>= 0`` for
+    ``"shallower"`` (a replicate at 0 counts against H1). This is the
+    percentile-interval test: p < alpha when the one-sided (1 - alpha)
+    percentile bound of the same replicates excludes 0, the rule
+    by which :mod:`analysis.claims` reads its intervals (up to the 1 + of a
+    Monte Carlo p-value). Its level is approximate (the bootstrap is
+    asymptotic in the runs per stratum), not exact, and on the safe side:
+    with normal scores, 5 strata and 1-layer runs 1x to 3x as spread, it
+    rejects a true H0 in 3% to 4% of datasets at 0.05, with 20 runs per
+    depth as with 4, and about as powerful as the permutation test where
+    that one is valid (equal spreads). Why not a studentized permutation
+    test (Chung & Romano 2013), exact under exchangeability and
+    asymptotically valid without it: studentizing a median needs an
+    estimate of the density at the median, which a handful of runs piled at
+    Cartpole's 500-step ceiling does not give; the bootstrap needs none and
+    is the machinery every interval of the report already uses.
+
+    The deeper runs of a stratum are resampled as one pool (2 and 4 layers
+    together), as the effect pools them; where the two depths differ, the
+    pool's mix then varies between replicates, which widens the replicates
+    a little (on the safe side). The same ``seed`` gives the same p;
+    :func:`depth_claim_test` derives it from the test's key
+    (:func:`group_seed`). Empty strata are dropped; ``(nan, nan)`` if none is
+    left, ``(effect, nan)`` if ``resamples <= 0``.
+
+    ``depth_bootstrap_test([([0, 0], [1, 1])], "deeper", 999)``: every
+    replicate has effect 1, so ``(1.0, 1 / 1000)``; with ``"shallower"``
+    every replicate is on the null side: ``(1.0, 1.0)``.
     """
     if alternative not in ("deeper", "shallower"):
         raise ValueError(f"alternative must be 'deeper' or 'shallower', not {alternative!r}")
-    strata = [(np.asarray(s, float), np.asarray(d, float)) for s, d in strata
+    strata = [(np.asarray(s, float).ravel(), np.asarray(d, float).ravel()) for s, d in strata
               if len(s) and len(d)]
     if not strata:
         return np.nan, np.nan
     observed = depth_effect(strata)
-    rng = np.random.default_rng(seed)
-    total = np.zeros(permutations)
-    for shallow, deep in strata:
-        pooled = np.concatenate([shallow, deep])
-        perm = rng.permuted(np.tile(pooled, (permutations, 1)), axis=1)  # [P, n+m]
-        k = len(shallow)
-        total += np.median(perm[:, k:], axis=1) - np.median(perm[:, :k], axis=1)
-    null = total / len(strata)
-    # A small tolerance so that ties with the observed value count as extreme.
-    tol = 1e-12 * max(1.0, abs(observed))
-    if alternative == "deeper":
-        extreme = (null >= observed - tol).sum()
-    else:
-        extreme = (null <= observed + tol).sum()
-    return observed, float((1 + extreme) / (1 + permutations))
+    if resamples <= 0:
+        return observed, np.nan
+    k = len(strata)
+    flat = [a for pair in strata for a in pair]  # shallow_0, deep_0, shallow_1, ...
+    effects = stratified_bootstrap(
+        flat, lambda *r: depth_effect([(r[2 * i], r[2 * i + 1]) for i in range(k)]),
+        reps=resamples, seed=seed)  # [resamples]
+    # Medians of equal scores can differ by rounding once averaged over strata:
+    # a replicate within this tolerance of 0 is a tie, on the null side.
+    tol = 1e-12 * max(1.0, max(np.abs(a).max() for a in flat))
+    null_side = effects <= tol if alternative == "deeper" else effects >= -tol
+    return observed, float((1 + null_side.sum()) / (1 + resamples))
 
 
 # ---------------------------------------------------------------------------
@@ -381,7 +421,7 @@ popsan, sg, lsg) does best with one layer."""
 
 def depth_strata(runs: pd.DataFrame, task: str, net: str, by: str = "width",
                  per_decade: int = 2) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Strata for :func:`depth_permutation_test`: ``[(shallow: [n], deep: [m])]``,
+    """Strata for :func:`depth_bootstrap_test`: ``[(shallow: [n], deep: [m])]``,
     the larger-is-better scores of ``net`` on ``task`` at 1 layer and at 2 or
     more, per width (``by="width"``: same neurons per layer, so deeper nets
     also have more parameters) or per parameter bin (``by="params"``,
@@ -404,18 +444,20 @@ def depth_strata(runs: pd.DataFrame, task: str, net: str, by: str = "width",
     return strata
 
 
-def depth_claim_test(runs: pd.DataFrame, permutations: int = 10000, seed: int = 0,
+def depth_claim_test(runs: pd.DataFrame, resamples: int = 10000, seed: int = 0,
                      by: Sequence[str] = ("width", "params")) -> pd.DataFrame:
     """Test "SNNs do best with 1 layer, ANNs with more" per task.
 
-    Per (task, matching, net): :func:`depth_permutation_test` of the depth
-    effect (mean over strata of median(2 and 4 layers) - median(1 layer), in
-    larger-is-better units) against the one-sided alternative the paper
-    claims for that net (:data:`EXPECTED_DEPTH`), with strata of equal width
+    Per (task, matching, net): :func:`depth_bootstrap_test` (``resamples``
+    stratified-bootstrap replicates) of the depth effect (mean over strata of
+    median(2 and 4 layers) - median(1 layer), in larger-is-better units)
+    against the one-sided alternative the paper claims for that net
+    (:data:`EXPECTED_DEPTH`); H0 is "the effect is 0 or the other way", on
+    medians, whatever the spreads. Strata are of equal width
     or of matched parameter count (:func:`depth_strata`). Then, where a task
     has both ``ann`` and ``snn``, a row ``net = "claim"`` whose p-value is the
-    larger of the two: an intersection-union test, valid at level alpha for
-    the joint claim without a multiplicity correction. Each test's seed is
+    larger of the two: an intersection-union test, at level alpha for the
+    joint claim (as far as each test is) without a multiplicity correction. Each test's seed is
     ``seed`` plus a hash of (task, matching, net), so a task's p-values do not
     depend on which other tasks the table holds. Columns: ``task, matched,
     net, alternative, strata, effect, p``.
@@ -429,8 +471,8 @@ def depth_claim_test(runs: pd.DataFrame, permutations: int = 10000, seed: int = 
                 if not strata:
                     continue
                 alt = EXPECTED_DEPTH.get(net, "shallower")
-                effect, p = depth_permutation_test(
-                    strata, alt, permutations, group_seed(seed, task, matched, net))
+                effect, p = depth_bootstrap_test(
+                    strata, alt, resamples, group_seed(seed, task, matched, net))
                 per_net[net] = p
                 rows.append(dict(task=task, matched=matched, net=net, alternative=alt,
                                  strata=len(strata), effect=effect, p=p))

@@ -24,7 +24,7 @@ TOPOLOGIES = ([8], [8, 8])
 @pytest.fixture(autouse=True)
 def fewer_resamples(monkeypatch):
     monkeypatch.setattr(report, "BOOTSTRAP_REPS", 50)
-    monkeypatch.setattr(report, "PERMUTATIONS", 50)
+    monkeypatch.setattr(report, "DEPTH_RESAMPLES", 50)
 
 
 def test_best_run_per_net(tmp_path):

@@ -28,7 +28,7 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 def fewer_resamples(monkeypatch):
     # Keeps the tests quick on a shared 2-core machine; the numbers are not checked here.
     monkeypatch.setattr(report, "BOOTSTRAP_REPS", 200)
-    monkeypatch.setattr(report, "PERMUTATIONS", 500)
+    monkeypatch.setattr(report, "DEPTH_RESAMPLES", 500)
 
 
 def _full_rows():
@@ -52,7 +52,7 @@ def full_report(tmp_path_factory):
                                "RuntimeError: CUDA out of memory <b>"})
     mp = pytest.MonkeyPatch()
     mp.setattr(report, "BOOTSTRAP_REPS", 200)
-    mp.setattr(report, "PERMUTATIONS", 500)
+    mp.setattr(report, "DEPTH_RESAMPLES", 500)
     try:
         html_path = report.write_report(d)
     finally:

@@ -17,7 +17,7 @@ except ImportError:
 @pytest.fixture(autouse=True)
 def fewer_resamples(monkeypatch):
     monkeypatch.setattr(report, "BOOTSTRAP_REPS", 100)
-    monkeypatch.setattr(report, "PERMUTATIONS", 100)
+    monkeypatch.setattr(report, "DEPTH_RESAMPLES", 100)
 
 
 def _grid_with_pending(pending: dict[int, int]):

@@ -101,25 +101,95 @@ def test_bootstrap_ci_constant_and_bounds():
 
 def test_depth_effect_exact():
     assert stats.depth_effect([([1, 2, 3], [5, 6]), ([0, 0], [0, 1])]) == (3.5 + 0.5) / 2
+    # leading axes are replicates: [2, n] per group -> [2]
+    np.testing.assert_array_equal(
+        stats.depth_effect([(np.array([[0.0, 2.0], [1.0, 1.0]]), np.array([[4.0, 4.0], [0.0, 2.0]]))]),
+        [3.0, 0.0])
 
 
-def test_depth_permutation_test_exact_p():
-    # One stratum, 2 shallow + 2 deep: of the C(4,2) = 6 labelings only the
-    # observed one puts both 1s deep, so the exact one-sided p is 1/6.
-    effect, p = stats.depth_permutation_test([([0, 0], [1, 1])], "deeper",
-                                             permutations=20000, seed=0)
-    assert effect == 1.0
-    assert p == pytest.approx(1 / 6, abs=0.01)
-    _, p_rev = stats.depth_permutation_test([([0, 0], [1, 1])], "shallower",
-                                            permutations=2000, seed=0)
-    assert p_rev == 1.0
+def test_depth_bootstrap_test_exact_p():
+    # Every replicate of deep [1, 1] vs shallow [0, 0] has effect 1: no replicate
+    # on H0's side for "deeper" (p at its floor 1/(1 + B)), all for "shallower".
+    assert stats.depth_bootstrap_test([([0, 0], [1, 1])], "deeper", 999, seed=0) == (1.0, 1 / 1000)
+    assert stats.depth_bootstrap_test([([0, 0], [1, 1])], "shallower", 999, seed=0) == (1.0, 1.0)
+    # Resampling deep [0, 1] gives median 0, 0.5, 1 with chance 1/4, 1/2, 1/4: the
+    # effect is <= 0 in a quarter of the replicates, never below 0.
+    effect, p = stats.depth_bootstrap_test([([0, 0], [0, 1])], "deeper", 20000, seed=0)
+    assert effect == 0.5 and p == pytest.approx(1 / 4, abs=0.01)
+    assert stats.depth_bootstrap_test([([0, 0], [0, 1])], "shallower", 2000, seed=0)[1] == 1.0
+    # A tie is on H0's side both ways: equal scores never reject.
+    tie = [([5.0, 5.0, 5.0], [5.0, 5.0]), ([0.1 + 0.2, 0.3], [0.3, 0.3])]
+    for alternative in ("deeper", "shallower"):
+        assert stats.depth_bootstrap_test(tie, alternative, 99, seed=0)[1] == 1.0
+    # p counts the replicates of the module's stratified bootstrap, stream for stream
+    strata = [(np.array([3.0, 1.0, 4.0]), np.array([1.0, 5.0, 9.0, 2.0])),
+              (np.array([6.0, 5.0]), np.array([3.0, 5.0, 8.0]))]
+    reps = stats.stratified_bootstrap(
+        [strata[0][0], strata[0][1], strata[1][0], strata[1][1]],
+        lambda s0, d0, s1, d1: stats.depth_effect([(s0, d0), (s1, d1)]), reps=500, seed=3)
+    assert stats.depth_bootstrap_test(strata, "deeper", 500, seed=3) == \
+        (stats.depth_effect(strata), (1 + (reps <= 0).sum()) / 501)
+    assert stats.depth_bootstrap_test(strata, "shallower", 500, seed=3)[1] == (1 + (reps >= 0).sum()) / 501
     # Strong, consistent effect in several strata: p at its Monte Carlo floor.
     strata = [(w + OFFSETS, w + 50 + OFFSETS) for w in (0, 100, 200)]
-    assert stats.depth_permutation_test(strata, "deeper", 999, seed=0) == (50.0, 1 / 1000)
-    assert stats.depth_permutation_test(strata, "deeper", 999, seed=5) == \
-        stats.depth_permutation_test(strata, "deeper", 999, seed=5)
+    assert stats.depth_bootstrap_test(strata, "deeper", 999, seed=0) == (50.0, 1 / 1000)
+    assert stats.depth_bootstrap_test(strata, "deeper", 999, seed=5) == \
+        stats.depth_bootstrap_test(strata, "deeper", 999, seed=5)
+    assert np.isnan(stats.depth_bootstrap_test([([], [1.0])], "deeper")).all()  # no stratum left
+    assert np.isnan(stats.depth_bootstrap_test(strata, "deeper", 0)[1])
     with pytest.raises(ValueError):
-        stats.depth_permutation_test(strata, "sideways")
+        stats.depth_bootstrap_test(strata, "sideways")
+
+
+def _depth_null_rejections(spread: float, alternative: str, shift: float = 0.0, datasets: int = 400,
+                           strata: int = 5, n_shallow: int = 20, n_deep: int = 40, seed: int = 17) -> float:
+    """Share of ``datasets`` simulated grids in which the depth test rejects at 0.05.
+
+    Each grid: ``strata`` widths (score offsets 0, 100, 200, ...), per width
+    ``n_shallow`` 1-layer runs ~ N(offset, spread^2) and ``n_deep`` deeper runs
+    (2 and 4 layers, 20 seeds each) ~ N(offset + shift, 1): equal medians
+    when ``shift = 0``. Drawn at once with numpy, one generator, so the share
+    is deterministic.
+    """
+    rng = np.random.default_rng(seed)
+    offsets = 100.0 * np.arange(strata)[None, :, None]
+    shallow = offsets + spread * rng.standard_normal((datasets, strata, n_shallow))  # [D, S, n]
+    deep = offsets + shift + rng.standard_normal((datasets, strata, n_deep))  # [D, S, m]
+    p = [stats.depth_bootstrap_test(list(zip(shallow[i], deep[i])), alternative, 499,
+                                    seed=stats.group_seed(seed, i))[1] for i in range(datasets)]
+    return float(np.mean(np.array(p) <= 0.05))
+
+
+@pytest.mark.parametrize("spread", [2.0, 3.0])
+@pytest.mark.parametrize("alternative", ["deeper", "shallower"])
+def test_depth_test_keeps_its_level_when_one_layer_spreads_more(spread, alternative):
+    """Equal medians, 1-layer runs ``spread`` times as spread as deeper runs
+    (5 widths, 20 runs at 1 layer, 40 deeper, as the grid at 20 seeds): the
+    test must reject in about 5% of 400 null datasets, or fewer. The
+    label-permutation test it replaces rejected in 13.5% (2x) and 20.5% (3x)
+    of these very datasets for "deeper", 10.75% and 18.5% for "shallower",
+    since shuffled labels assume equal distributions, not only equal
+    medians; the bootstrap test: 4.0%, 3.5%, 3.0%, 3.0%.
+
+    Band: <= 0.08. At a true level of 0.05 the share of 400 datasets has a
+    binomial sd of sqrt(0.05 * 0.95 / 400) = 0.011, so 0.08 is 2.75 sd above
+    (P(exceed) ~ 0.4%); the old rates of 0.1075 and more have sd >= 0.0155
+    and lie >= 1.8 sd above the band. The seed is fixed, so the outcome is
+    deterministic.
+    """
+    assert _depth_null_rejections(spread, alternative) <= 0.08
+
+
+def test_depth_test_still_detects_a_clear_shift():
+    """Power: deeper runs' median 0.75 (deeper sd) above, 1 layer 2x as spread,
+    5 widths x (20 + 40) runs: the per-width median difference has sd ~0.59,
+    the 5-width mean ~0.27, so a z of ~2.8 and a power of ~0.9 at 0.05. Must
+    reject in >= 80% of 200 datasets (binomial sd at 0.9: 0.02; 0.8 is 5 sd
+    below). The same shift the other way must reject for "shallower".
+    Measured: 0.875 and 0.915 (the permutation test: 0.955 and 0.97, bought
+    with its excess level; at equal spreads and shift 0.5 both give 0.94)."""
+    assert _depth_null_rejections(2.0, "deeper", shift=0.75, datasets=200) >= 0.8
+    assert _depth_null_rejections(2.0, "shallower", shift=-0.75, datasets=200) >= 0.8
 
 
 def test_parameter_bins():
@@ -151,7 +221,7 @@ def test_tables_on_synthetic_ledger(tmp_path):
     assert matched["bin"].iloc[-1] == "all (mean)"
     assert ((matched["poi"] >= 0) & (matched["poi"] <= 1)).all()
 
-    table = stats.depth_claim_test(runs, permutations=999, seed=0)
+    table = stats.depth_claim_test(runs, resamples=999, seed=0)
     assert set(table["matched"]) == {"width"}  # no parameter bin holds both depths here
     depth = table[table["matched"] == "width"].set_index("net")
     assert depth.loc["ann", "alternative"] == "deeper" and depth.loc["ann", "effect"] == 30.0
@@ -160,7 +230,7 @@ def test_tables_on_synthetic_ledger(tmp_path):
     assert depth.loc["ann", "strata"] == 2
     # the same task alone gives the same p-values (seeds do not depend on other tasks)
     write_ledger(tmp_path / "both", synthetic_grid() + synthetic_grid("ant"))
-    both = stats.depth_claim_test(load(tmp_path / "both").runs, permutations=999, seed=0)
+    both = stats.depth_claim_test(load(tmp_path / "both").runs, resamples=999, seed=0)
     assert both[both["task"] == "cartpole"].reset_index(drop=True).equals(table)
 
 
@@ -182,7 +252,7 @@ def test_depth_strata_by_params(tmp_path):
     (shallow, deep), = stats.depth_strata(runs, "cartpole", "snn", by="params")
     np.testing.assert_array_equal(shallow, base_score("snn", [64]) + OFFSETS)
     np.testing.assert_array_equal(deep, base_score("snn", [16, 16]) + OFFSETS)
-    table = stats.depth_claim_test(runs, permutations=999, by=["params"]).set_index("net")
+    table = stats.depth_claim_test(runs, resamples=999, by=["params"]).set_index("net")
     assert table.loc["snn", "effect"] == base_score("snn", [16, 16]) - base_score("snn", [64])
 
 
@@ -192,7 +262,7 @@ def test_loss_task_is_oriented(tmp_path):
     write_ledger(tmp_path, synthetic_grid("tracking", nets=("sg", "lsg")))
     runs = load(tmp_path).runs
     # sg/lsg use the same "spiking" synthetic bases, so 1 layer has the lowest loss
-    depth = stats.depth_claim_test(runs, permutations=999, by=["width"]).set_index("net")
+    depth = stats.depth_claim_test(runs, resamples=999, by=["width"]).set_index("net")
     assert (depth["alternative"] == "shallower").all() and (depth["effect"] < 0).all()
     assert (depth["p"] < 0.01).all()
     poi = stats.improvement(runs, "tracking", "lsg", "sg", reps=50)
