@@ -25,15 +25,15 @@ def test_every_experiment_composes(name):
     assert expand(cfg)
 
 
-@pytest.mark.parametrize("name", ["cartpole_grid", "ant_grid", "tracking_grid"])
+@pytest.mark.parametrize("name,nets", [("cartpole_grid", 2), ("ant_grid", 2), ("tracking_grid", 4)])
 @pytest.mark.parametrize("k", [0, 4])
-def test_full_grids_are_1200_runs(name, k):
+def test_full_grids_are_the_papers_30_topologies_x_20_seeds_per_net(name, nets, k):
     cfg = load([f"+experiment={name}", f"seeds_per_job={k}"])
     runs = grid_runs(cfg)
     jobs = expand(cfg)
-    assert len(runs) == 1200 == len({r.run_id for r in runs})
+    assert len(runs) == 600 * nets == len({r.run_id for r in runs})
     assert sorted(r.run_id for j in jobs for r in j.runs) == sorted(r.run_id for r in runs)
-    assert len(jobs) == (1200 if k == 0 else 300)
+    assert len(jobs) == (600 * nets if k == 0 else 150 * nets)
     assert len(cfg.grid.topologies) == 30
 
 
@@ -42,7 +42,7 @@ def test_task_brings_its_ppo_settings():
     assert (cart.ppo.envs, cart.ppo.mini_batches, cart.ppo.value_loss_scale, cart.ppo.updates) == (512, 1, 2.0, 100)
     assert (ant.ppo.envs, ant.ppo.mini_batches, ant.ppo.value_loss_scale, ant.ppo.grad_norm_clip) == (4096, 2, 1.0, 0.0)
     assert v4.ppo == ant.ppo
-    assert load(["+experiment=tracking_grid"]).grid.nets == ["sg", "lsg"]
+    assert load(["+experiment=tracking_grid"]).grid.nets == ["sg", "sg_wide", "lsg_fixed", "lsg"]
 
 
 def test_command_line_contract(tmp_path):
