@@ -331,6 +331,7 @@ def _figures(b: _Builder, sec: _Section, curves: pd.DataFrame):
              f"{title}: median (dot) and Q1-Q3 (bar) over seeds per architecture"
              f"{_ref(task, 'arch')}.")
     if task == "tracking":
+        b.para(TRACKING_NOTE)
         zero = [m.get("zero_prediction_loss") for m in sec.ok["metrics"] if isinstance(m, dict)]
         zero = next((float(z) for z in zero if isinstance(z, (int, float))), None)
         b.figure(figures.tracking_loss_vs_params(runs, task, sec.nets, zero),
@@ -373,6 +374,15 @@ def _policies(b: _Builder, sweep: Sweep, sec: _Section):
                            + (" (the episode ended there)" if shown.get("episode_done") else "") + "."))
         if error:
             b.para(f"{what}: no clip ({error}).")
+
+
+TRACKING_NOTE = (
+    "LSG is our reading of Lian et al. (IJCAI 2023), whose code we did not have: a learnable "
+    "decay per layer and member, and a rectangular surrogate whose width follows it, "
+    "a = 2 v_thr sqrt(1 + beta^2) (runners/tracking.py). Its starting width (1.02 at beta 0.2) is "
+    "twice SG's 0.5, so where present two arms separate the two changes: SG at LSG's width "
+    "(only the width differs from SG) and LSG with a fixed width (learnable decays, the width "
+    "kept at its start); from SG to LSG each arm changes one thing.")
 
 
 SURVIVAL_NOTE = (
