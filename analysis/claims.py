@@ -269,7 +269,11 @@ def main(argv: list[str]) -> int:
         return 2
     from analysis.load import complete_seed_rounds, first_rounds
 
-    sweep = load(Path(argv[0]))
+    try:
+        sweep = load(Path(argv[0]))
+    except (FileNotFoundError, ValueError) as e:
+        print(f"python -m analysis.claims: {e}", file=sys.stderr)
+        return 2
     runs = sweep.runs
     n = complete_seed_rounds(runs)
     if "--all-runs" not in argv and n:

@@ -118,7 +118,11 @@ def main(argv: list[str]) -> int:
     ap.add_argument("other", type=Path)
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
-    (name_a, a, peak_a), (name_b, b, peak_b) = _arm(args.base), _arm(args.other)
+    try:
+        (name_a, a, peak_a), (name_b, b, peak_b) = _arm(args.base), _arm(args.other)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"python -m analysis.collapse: {e}", file=sys.stderr)
+        return 2
     out = args.out or args.base.parent
     (out / "figures").mkdir(parents=True, exist_ok=True)
     fig = collapse_figure(a, b, (name_a, name_b))

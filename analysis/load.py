@@ -48,7 +48,7 @@ RUN_COLUMNS = (
     "sweep", "run_id", "job_id", "task", "net", "topology", "arch", "layers",
     "width", "n_params", "seed", "status", "reason", "eval_return", "eval_return_best",
     "eval_loss", "score", "score_best", "train_seconds", "eval_seconds", "device", "job_status",
-    "job_error", "finished_at", "variant", "series", "metrics",
+    "job_error", "finished_at", "variant", "series", "metrics", "base_net",
 )
 
 
@@ -198,6 +198,7 @@ def _tidy_runs(raw: pd.DataFrame, jobs: pd.DataFrame, sweep: str) -> pd.DataFram
     runs["variant"] = [", ".join(f"{k}={v}" for k, v in (_json(t, {}) or {}).items())
                        if isinstance(t, str) else "" for t in runs.get("variant", [None] * len(runs))]
     runs["series"] = [v or sweep for v in runs["variant"]]  # load() relabels when it combines ledgers
+    runs["base_net"] = runs["net"]  # load() maps a named arm to the net it trains
     return runs[list(RUN_COLUMNS) + ["curve"] * ("curve" in runs)]
 
 
@@ -226,6 +227,13 @@ def _curves(runs: pd.DataFrame) -> pd.DataFrame:
     return out[base + ["step"] + [c for c in out.columns if c not in base + ["step"]]]
 
 
+def arm_nets(meta: dict) -> dict[str, str]:
+    """A sweep's named arms (sweep/config.py ``arms``) -> the net each trains,
+    from its stored settings; {} for a sweep without arms."""
+    arms = ((meta or {}).get("settings") or {}).get("arms") or {}
+    return {str(name): str(spec.get("net")) for name, spec in arms.items() if isinstance(spec, dict)}
+
+
 def load(sources: Path | str | Sequence[Path | str]) -> Sweep:
     """Read one or several ledgers (sweep folders or ``.sqlite`` files).
 
@@ -252,6 +260,8 @@ def load(sources: Path | str | Sequence[Path | str]) -> Sweep:
             j = _read_table(con, "jobs")
             a = _read_table(con, "attempts")
             r = _tidy_runs(_read_table(con, "runs"), j, name)
+            arms = arm_nets(m)
+            r["base_net"] = [arms.get(n, n) for n in r["net"]]
         finally:
             con.close()
         meta[name] = m

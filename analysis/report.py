@@ -40,7 +40,7 @@ from analysis.load import (FINISHED_STATUSES, Sweep, complete_seed_rounds, first
 
 PNG_DPI = 110
 
-COMPARISONS = (("snn", "ann"), ("lsg", "sg"), ("snn", "popsan"), ("snn", "popsan_authors"),
+COMPARISONS = (("snn", "ann"), ("lsg", "sg"), ("snn", "popsan"),
                # the tracking ablation, one change per step (runners/tracking.py)
                ("sg_wide", "sg"), ("lsg_fixed", "sg_wide"), ("lsg", "lsg_fixed"))
 """(x, y) net pairs for the probability that x beats y, where both are present."""
@@ -321,7 +321,7 @@ def _score_description(task: str, evaluation: str) -> str:
 
 
 def _has_popsan(sec: _Section) -> bool:
-    return "snn" in sec.nets and bool(tables.baseline_arms(sec.nets))
+    return "snn" in sec.nets and bool(tables.baseline_arms(sec.runs))
 
 
 def _figures(b: _Builder, sec: _Section, curves: pd.DataFrame):
@@ -447,7 +447,8 @@ def _statistics(b: _Builder, sec: _Section):
             f"{title}: per (net, topology) quartiles and IQM with 95% stratified-bootstrap CI "
             f"({BOOTSTRAP_REPS} resamples, seed {SEED})",
             digits={"layers": 0, "width": 0, "n_params": 0, "n": 0, "diverged": 0})
-    for x, y in COMPARISONS:
+    arms = [("snn", arm) for arm in tables.baseline_arms(sec.runs) if arm != "popsan"]
+    for x, y in [*COMPARISONS, *arms]:
         if {x, y} <= set(nets):
             _improvement_tables(b, sec, x, y)
     if task == "cartpole":

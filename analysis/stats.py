@@ -414,9 +414,12 @@ def improvement(
     return pd.DataFrame(rows, columns=IMPROVEMENT_COLUMNS[by])
 
 
-EXPECTED_DEPTH = {"ann": "deeper"}
-"""The paper's claim per net: ANNs do best deeper; every spiking net (snn,
-popsan, sg, lsg) does best with one layer."""
+EXPECTED_DEPTH = {"ann": "deeper", "snn": "shallower", "sg": "shallower", "lsg": "shallower"}
+"""The paper's claim per net: ANNs do best deeper (Cartpole, Ant); our SNN
+(Cartpole, Ant) and both tracking methods, SG and LSG ("for both training
+algorithms, SNNs with a single layer outperform those with more layers"), do
+best with one layer. Nets it makes no depth claim for (PopSAN, the tracking
+ablation's arms) are not tested."""
 
 
 def depth_strata(runs: pd.DataFrame, task: str, net: str, by: str = "width",
@@ -467,10 +470,10 @@ def depth_claim_test(runs: pd.DataFrame, resamples: int = 10000, seed: int = 0,
         for matched in by:
             per_net = {}
             for net in sorted(runs.loc[runs["task"] == task, "net"].dropna().unique()):
-                strata = depth_strata(runs, task, net, matched)
+                strata = depth_strata(runs, task, net, matched) if net in EXPECTED_DEPTH else []
                 if not strata:
                     continue
-                alt = EXPECTED_DEPTH.get(net, "shallower")
+                alt = EXPECTED_DEPTH[net]
                 effect, p = depth_bootstrap_test(
                     strata, alt, resamples, group_seed(seed, task, matched, net))
                 per_net[net] = p

@@ -104,14 +104,16 @@ right), then the cross-depth one that its 4.4x reads as ("the best SpikeGym
 network, which has 1 layer", against PopSAN at 2 layers): ``(label, our
 layers, the baseline's layers)``."""
 
-BASELINE_PREFIX = "popsan"
+BASELINE_NET = "popsan"
 
 
-def baseline_arms(nets) -> list[str]:
-    """The PopSAN arms among ``nets`` (in the order given): ``popsan`` and any
-    net named ``popsan_*`` (e.g. a second PPO recipe), each its own series of
-    Fig. 8 with its own ratios."""
-    return [n for n in nets if n == BASELINE_PREFIX or str(n).startswith(BASELINE_PREFIX + "_")]
+def baseline_arms(runs: pd.DataFrame) -> list[str]:
+    """The PopSAN arms among the nets of ``runs`` (in net order): ``popsan``
+    and every arm that trains it (``base_net`` of analysis.load, from the
+    sweep's settings; e.g. PopSAN under its authors' PPO), each its own series
+    of Fig. 8 with its own ratios."""
+    base = runs["base_net"] if "base_net" in runs else runs["net"]
+    return [n for n in nets_in(runs) if (base[runs["net"] == n] == BASELINE_NET).any()]
 
 
 GAP_COLUMNS = ["difference", "diff_low", "diff_high", "ratio", "ratio_low", "ratio_high"]
@@ -134,7 +136,7 @@ def popsan_comparison(runs: pd.DataFrame, task: str = "ant_v4", ours: str = "snn
     :data:`GAP_COLUMNS`; rows only where both sides have a scored run.
     """
     ok = scored(runs[runs["task"] == task])
-    arms = baseline_arms(nets_in(ok)) if arms is None else list(arms)
+    arms = baseline_arms(ok) if arms is None else list(arms)
     rows = []
     for arm in arms:
         for label, our_layers, their_layers in FIG8_PANELS:
@@ -168,7 +170,7 @@ def popsan_table(runs: pd.DataFrame, task: str = "ant_v4", ours: str = "snn", re
     best["paper ratio"] = best["comparison"].map(lambda c: paper.get(c, np.nan))
     ok = scored(runs[runs["task"] == task])
     rows = []
-    for arm in baseline_arms(nets_in(ok)):
+    for arm in baseline_arms(ok):
         for arch in arch_order(ok):
             x = ok[(ok["net"] == ours) & (ok["arch"] == arch)]["score"].to_numpy(float)
             y = ok[(ok["net"] == arm) & (ok["arch"] == arch)]["score"].to_numpy(float)

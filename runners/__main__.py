@@ -65,6 +65,14 @@ def _fail(message: str):
     raise SystemExit(2)
 
 
+def _int(opts: dict[str, str], key: str) -> int:
+    """opts[key] as an int, or the one-line error naming the key."""
+    try:
+        return int(opts[key])
+    except ValueError:
+        _fail(f"{key}: {opts[key]!r}; allowed: an integer")
+
+
 def evaluate(argv: list[str]) -> int:
     opts = dict(a.split("=", 1) for a in argv if "=" in a)
     unknown = sorted(set(opts) - {"checkpoint", "which", "envs", "video", "seed", "frames"}) \
@@ -78,9 +86,10 @@ def evaluate(argv: list[str]) -> int:
         if "envs" in opts:
             _fail("envs: not with video (a clip shows one seed's first evaluation episode)")
 
+        seed = _int(opts, "seed") if "seed" in opts else None
+        frames = _int(opts, "frames") if "frames" in opts else 40
         try:
-            shown = render_checkpoint(opts["checkpoint"], opts["video"], opts.get("which"),
-                                      int(opts["seed"]) if "seed" in opts else None, int(opts.get("frames", 40)))
+            shown = render_checkpoint(opts["checkpoint"], opts["video"], opts.get("which"), seed, frames)
         except (OSError, ValueError, KeyError, RuntimeError) as e:
             _fail(str(e))
         print(json.dumps({"checkpoint": opts["checkpoint"], **shown}))
@@ -88,7 +97,8 @@ def evaluate(argv: list[str]) -> int:
     from .rl import evaluate_checkpoint
 
     try:
-        returns = evaluate_checkpoint(opts["checkpoint"], opts.get("which", "final"), int(opts.get("envs", 0)))
+        returns = evaluate_checkpoint(opts["checkpoint"], opts.get("which", "final"),
+                                      _int(opts, "envs") if "envs" in opts else 0)
     except (OSError, ValueError, KeyError) as e:
         _fail(str(e))
     print(json.dumps({"checkpoint": opts["checkpoint"], "which": opts.get("which", "final"),

@@ -8,6 +8,9 @@ from .popsan import PopSAN
 from .spec import PopSANConfig, SNNConfig
 
 NETS = ("ann", "snn", "popsan")
+SEPARATE_CRITIC = ("popsan",)
+"""Nets whose critic shares no layer with the actor: they have ``critic_parameters()``,
+which ``ppo.critic_learning_rate`` applies to."""
 """The ``RunSpec.net`` values of the RL tasks."""
 
 

@@ -168,7 +168,7 @@ class PopSAN(MemberModel):
         # draw keeps every recorded PopSAN result reproducible from its seed.
         StackedLinear(members, sizes[-1], 1, gens)
         decoder = PopulationDecoder(members, act_dim, cfg.out_pop, gens)
-        critic_sizes = [obs_dim, *[int(w) for w in (cfg.critic or self.topology)], 1]
+        critic_sizes = [obs_dim, *(check_topology(cfg.critic) if cfg.critic else self.topology), 1]
         critic = nn.ModuleList(StackedLinear(members, a, b, gens)
                                for a, b in zip(critic_sizes[:-1], critic_sizes[1:]))
         # Registered in this order (parameters(), state_dict keys): the

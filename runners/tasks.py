@@ -31,6 +31,8 @@ class Task:
     env: str | None = None
     """RL tasks: the module whose ``make(seeds, envs, device, **options)`` builds
     the batched env (runners/envs/base.py); None for a task without one."""
+    sections: tuple[str, ...] = ("ppo", "snn", "popsan")
+    """The RunSpec setting sections its trainer reads (the others are carried, unused)."""
 
 
 MUJOCO_OPTIONS = ("max_episode_steps", "backend", "nthread", "dtype", "warp_device", "nconmax", "njmax")
@@ -40,7 +42,7 @@ REGISTRY: dict[str, Task] = {
     "cartpole": Task("runners.rl:train", "runners.envs.cartpole:CartpoleParams", "runners.envs.cartpole"),
     "ant": Task("runners.rl:train", "runners.tasks:MUJOCO_OPTIONS", "runners.envs.ant"),
     "ant_v4": Task("runners.rl:train", "runners.tasks:MUJOCO_OPTIONS", "runners.envs.ant_v4"),
-    "tracking": Task("runners.tracking:train", "runners.tracking:TrackingConfig"),
+    "tracking": Task("runners.tracking:train", "runners.tracking:TrackingConfig", sections=("snn",)),
 }
 """Every task ``RunSpec.task`` may name."""
 
@@ -80,6 +82,11 @@ def check_options(task: str, options: dict) -> None:
     schema = resolve(get(task).options)
     if dataclasses.is_dataclass(schema):
         check_ranges(dataclass_from_dict(schema, dict(options)), "task.options.")
+
+
+def task_sections(task: str) -> tuple[str, ...]:
+    """The RunSpec setting sections ``task``'s trainer reads (:attr:`Task.sections`)."""
+    return get(task).sections
 
 
 def make_env(task: str, seeds: list[int], envs: int, device="cpu", **options):

@@ -96,7 +96,7 @@ class TrackingConfig:
     """Passes over the training set (>= 1). The paper does not state it."""
     batch_size: int = within(1, default=32)
     """Signals per minibatch (Table 1: 32)."""
-    learning_rate: float = within(0, default=1e-3)
+    learning_rate: float = within(0, low_open=True, default=1e-3)
     """Adam learning rate (Table 1: 1e-3)."""
     window: int = within(0, default=0)
     """BPTT window in samples; 0 = the whole signal (one step per minibatch)."""

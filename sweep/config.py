@@ -25,7 +25,8 @@ from typing import Any
 
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from runners.tasks import check_options
+from runners.models import SEPARATE_CRITIC
+from runners.tasks import check_options, task_sections
 from runners.spec import (RESETS, SURROGATES, VALUE_SCALER_UPDATES, PopSANConfig, PPOConfig, SNNConfig,
                           check_ranges, describe_range, within)
 
@@ -42,8 +43,6 @@ CONF_DIR = _conf_dir()
 DEFAULT_RUNNER = "runners:run_group"
 GRID_ORDERS = ("rounds", "longest")
 AXIS_SECTIONS = ("ppo", "snn", "popsan")
-CRITIC_OF_ITS_OWN = ("popsan",)
-"""Nets whose critic shares no layer with the actor (``ppo.critic_learning_rate`` applies to them)."""
 """Where an extra grid axis (-m KEY=A,B) may point: the job spec's setting sections."""
 MAX_SEEDS = 10_000
 """Seeds per cell at most: a typo such as seeds=100000000 is an error, not a
@@ -290,11 +289,13 @@ def validate(c: SweepConfig) -> None:
     _validate_grid(c)
     _validate_ppo(c.ppo)
     if c.ppo.critic_learning_rate > 0:
-        shared = [n for n in c.grid.nets if n in c.task.nets and n not in CRITIC_OF_ITS_OWN]
+        shared = [n for n in c.grid.nets if n in c.task.nets and n not in SEPARATE_CRITIC]
         if shared:
             raise ConfigError(f"ppo.critic_learning_rate: {c.ppo.critic_learning_rate} for {', '.join(shared)}; "
                               f"allowed: 0 (the nets' actor and critic share a trunk), or only nets "
-                              f"{', '.join(CRITIC_OF_ITS_OWN)} in grid.nets")
+                              f"{', '.join(SEPARATE_CRITIC)} in grid.nets")
+    if any(int(w) < 1 for w in c.popsan.critic):
+        raise ConfigError(f"popsan.critic: {list(c.popsan.critic)}; allowed: hidden widths >= 1, or [] for the actor's")
     _validate_arms(c)
     _validate_axes(c)
     if c.snn.surrogate not in SURROGATES:
@@ -364,9 +365,10 @@ def arm_config(c: SweepConfig, name: str) -> SweepConfig:
     v = copy.deepcopy(c)
     v.arms, v.grid.nets = {}, [arm.net]
     for section, values in arm.settings.items():
-        if section not in AXIS_SECTIONS or not isinstance(values, dict):
-            raise ConfigError(f"arms.{name}.settings.{section}: allowed: sections "
-                              f"{', '.join(AXIS_SECTIONS)}, each a mapping of its fields")
+        read = task_sections(c.task.name)
+        if section not in read or not isinstance(values, dict):
+            raise ConfigError(f"arms.{name}.settings.{section}: allowed: the sections task {c.task.name}'s "
+                              f"trainer reads ({', '.join(read)}), each a mapping of its fields")
         try:
             merged = OmegaConf.merge(OmegaConf.structured(getattr(v, section)), values)
             setattr(v, section, OmegaConf.to_object(merged))
@@ -425,6 +427,12 @@ def _validate_axes(c: SweepConfig) -> None:
             raise ConfigError(f"axes.{key}: {values!r}; allowed: a list of distinct values")
     if c.axes and c.search.enabled:
         raise ConfigError("axes: a search chooses its own values; allowed: axes on a grid (search.enabled=false)")
+    for key in c.axes:
+        section, _, leaf = key.partition(".")
+        for name, arm in c.arms.items():
+            if leaf in arm.settings.get(section, {}):
+                raise ConfigError(f"axes: '{key}' is also set by arm {name}; allowed: an axis over settings "
+                                  "no arm sets (an axis value would silently replace the arm's)")
     if c.axes:
         _validate_variants(c)
     if c.grid.order not in GRID_ORDERS:

@@ -204,14 +204,30 @@ def settings(cfg: SweepConfig) -> dict[str, Any]:
     return json.loads(json.dumps(spec))
 
 
-def settings_diff(old: dict, new: dict, prefix: str = "") -> str | None:
-    """The first differing key between two settings dicts, as 'key: old -> new'."""
+def field_defaults() -> dict[str, dict[str, Any]]:
+    """The defaults of the job spec's setting sections, {"ppo": {...}, "snn": ..., "popsan": ...}."""
+    from runners.spec import PopSANConfig, PPOConfig, SNNConfig
+
+    return json.loads(json.dumps({"ppo": dataclasses.asdict(PPOConfig()), "snn": dataclasses.asdict(SNNConfig()),
+                                  "popsan": dataclasses.asdict(PopSANConfig())}))
+
+
+def settings_diff(old: dict, new: dict, prefix: str = "", defaults: dict | None = None) -> str | None:
+    """The first differing key between two settings dicts, as 'key: old -> new'.
+
+    A setting the old sweep did not have yet matches when the new value is the
+    field's default: a field is added with the default that keeps what the
+    code did before it existed (runners/spec.py), so a sweep written by an
+    older version resumes unless the new setting is actually used."""
+    defaults = field_defaults() if defaults is None else defaults
     for key in sorted(set(old) | set(new)):
         a, b = old.get(key, "<absent>"), new.get(key, "<absent>")
         if isinstance(a, dict) and isinstance(b, dict):
-            d = settings_diff(a, b, f"{prefix}{key}.")
+            d = settings_diff(a, b, f"{prefix}{key}.", defaults.get(key, {}) if isinstance(defaults, dict) else {})
             if d:
                 return d
+        elif a == "<absent>" and isinstance(defaults, dict) and key in defaults and b == defaults[key]:
+            continue
         elif a != b:
             return f"{prefix}{key}: {json.dumps(a)} -> {json.dumps(b)}"
     return None

@@ -314,3 +314,17 @@ def test_one_tie_rule_for_best_topology_everywhere(tmp_path):
     ant = load(write_ledger(tmp_path / "ant", rows)).runs
     assert set(tables.popsan_comparison(ant, reps=0)["ours_arch"]) == {"[16] * 1"}  # Fig. 8's selection
     assert tables.best_table(runs).iloc[0]["arch"] == "[16] * 1"
+
+
+def test_depth_claim_only_for_nets_the_paper_makes_one_for():
+    """ANN deeper, SNN / SG / LSG shallower (the paper's claims); PopSAN and the tracking ablation's
+    arms get no test, rather than a one-sided 'claim' the paper never made."""
+    rows = []
+    for net in ("snn", "popsan", "popsan_authors", "sg_wide"):
+        for layers, base in ((1, 10.0), (2, 5.0)):
+            for seed in range(4):
+                rows.append(dict(task="ant_v4", net=net, status="ok", layers=layers, width=64,
+                                 n_params=100 * layers, score=base + seed))
+    table = stats.depth_claim_test(pd.DataFrame(rows), resamples=199, by=["width"])
+    assert table["net"].tolist() == ["snn"]
+    assert set(stats.EXPECTED_DEPTH) == {"ann", "snn", "sg", "lsg"}

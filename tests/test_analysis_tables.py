@@ -174,3 +174,20 @@ def test_learned_surrogate_table_medians_per_layer():
     assert t["net"].tolist() == ["lsg"]
     row = t.iloc[0]
     assert (row["n"], row["decay_0"], row["decay_1"], row["width_0"], row["width_1"]) == (3, 0.2, 0.2, 1.1, 1.1)
+
+
+def test_fig8_baselines_are_the_arms_that_train_popsan_whatever_their_names():
+    """An arm is a Fig. 8 baseline because it trains PopSAN (base_net, from the sweep's stored
+    settings), not because of its name: 'authors' training popsan is one, 'popsan_lr' training
+    our SNN is not."""
+    runs = pd.DataFrame({"task": "ant_v4", "status": "ok", "score": 1.0,
+                         "net": ["snn", "popsan", "authors", "popsan_lr"],
+                         "base_net": ["snn", "popsan", "popsan", "snn"]})
+    assert tables.baseline_arms(runs) == ["popsan", "authors"]
+    assert tables.baseline_arms(runs.drop(columns=["base_net"])) == ["popsan"]  # a table without arms
+
+
+def test_arm_nets_read_from_the_stored_settings():
+    from analysis.load import arm_nets
+    meta = {"settings": {"arms": {"popsan_authors": {"net": "popsan", "ppo": {}}}}}
+    assert arm_nets(meta) == {"popsan_authors": "popsan"} and arm_nets({}) == {} and arm_nets({"settings": {}}) == {}

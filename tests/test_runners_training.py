@@ -193,6 +193,8 @@ def test_chunked_minibatches_give_the_same_training(net):
     (["ppo.discount=3"], "ppo.discount: 3; allowed: within [0, 1]"),
     (["ppo.env=1"], "unknown key 'ppo.env'"),
     (["nonsense"], "expected key=value"),
+    (["evaluate", "checkpoint=x.pt", "envs=many"], "envs: 'many'; allowed: an integer"),
+    (["evaluate", "checkpoint=x.pt", "video=x.gif", "seed=abc"], "seed: 'abc'; allowed: an integer"),
 ])
 def test_runners_command_line_errors_are_one_line(args, says):
     import subprocess

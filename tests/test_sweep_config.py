@@ -2,6 +2,7 @@
 configs stop with exit code 2 before anything is written."""
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -165,6 +166,10 @@ BAD = [
     (["+arms.x.net=snn", "+arms.x.settings.ppo.envs=lots"], "arms.x.settings.ppo"),
     (["ppo.critic_learning_rate=1e-3"], "ppo.critic_learning_rate"),
     (["ppo.critic_learning_rate=-1"], "ppo.critic_learning_rate"),
+    (["+arms.x.net=snn", "+arms.x.settings.ppo.envs=8", "grid.nets=[ann,x]", "-m", "ppo.envs=4,8"], "axes"),
+    (["task=tracking", "grid.nets=[sg,w]", "+arms.w.net=sg", "+arms.w.settings.ppo.envs=8"], "arms.w.settings.ppo"),
+    (["task=ant_v4", "grid.nets=[popsan]", "popsan.critic=[0]"], "popsan.critic"),
+    (["task=tracking", "grid.nets=[sg]", "task.options.learning_rate=0"], "task.options.learning_rate"),
 ] + ([(["executor=slurm"], "executor.cluster")] if shutil.which("sbatch") is None else [])  # no Slurm here
 
 
@@ -281,3 +286,30 @@ def test_an_arm_is_a_net_with_settings_of_its_own_in_ids_spec_and_identity():
     other = load(["+experiment=smoke", "grid.nets=[ann,snn,snn_slow]", "+arms.snn_slow.net=snn",
                   "+arms.snn_slow.settings.ppo.learning_rate=2e-5", "+arms.snn_slow.settings.snn.ticks=2"])
     assert settings(other) != ident
+
+
+def test_a_ledger_written_before_new_settings_existed_still_resumes(tmp_path, capsys):
+    """Fields added since a sweep began (with the default that keeps the old behaviour) do not make
+    its folder 'another sweep'; setting one to another value does. The committed Cartpole grid was
+    written by the code at tag repro-cartpole-1, before ppo.shuffle, ppo.critic_learning_rate, ...
+    existed: today's code must resume it."""
+    import shutil as sh
+
+    from sweep.plan import settings, settings_diff
+
+    new = settings(load(["+experiment=smoke"]))
+    old = json.loads(json.dumps(new))
+    for key in ("shuffle", "critic_learning_rate", "state_scaler", "value_scaler"):
+        del old["ppo"][key]
+    del old["popsan"]["log_std_init"]
+    assert settings_diff(old, new) is None
+    changed = settings(load(["+experiment=smoke", "ppo.shuffle=true"]))
+    assert settings_diff(old, changed) == 'ppo.shuffle: "<absent>" -> true'
+    ledger = ROOT / "results" / "cartpole_grid" / "ledger.sqlite"
+    if not ledger.exists():
+        pytest.skip("no committed Cartpole grid in this checkout")
+    (tmp_path / "cg").mkdir()
+    sh.copy(ledger, tmp_path / "cg" / "ledger.sqlite")
+    assert main(["+experiment=cartpole_grid", f"results_dir={tmp_path / 'cg'}", "dry_run=true"]) == 0, \
+        capsys.readouterr().err
+    assert "runs already finished" in capsys.readouterr().out

@@ -44,3 +44,5 @@ arms:
       popsan:
         critic: []          # ppo_cuda_norm.py: CriticNet(hidden_size, ...), the actor's hidden sizes
         log_std_init: -0.5  # popsan_ppo/popsan.py: log_std = -0.5 * np.ones(act_dim)
+      ppo:
+        eval_envs: 4096     # evaluated like the other arms (their own test: 10 episodes), not on its 10 training envs

@@ -32,3 +32,5 @@ arms:
     settings:
       ppo:                # the authors' recipe at this budget: 10 x 1000 x 8 = 80 k transitions
         updates: 8        # their 1000
+        checkpoint_interval: 1000  # the best-checkpoint rule after every update (10 updates would outlast the run)
+        eval_envs: 16     # evaluated like the other arms
