@@ -34,7 +34,7 @@ def spec(args, updates: int) -> RunSpec:
     ppo = PPOConfig(envs=args.envs, updates=updates, learning_epochs=4, mini_batches=2,
                     grad_norm_clip=0, value_loss_scale=1, reward_scale=0.01,
                     eval_envs=args.eval_envs)
-    return RunSpec(task=args.task, net=args.net, topology=args.topology, seeds=[args.seed],
+    return RunSpec(task=args.task, net=args.net, topology=args.topology, member_seeds=[args.seed],
                    device=args.device, threads=args.threads, ppo=ppo,
                    task_options={"backend": args.backend, "nthread": args.threads})
 

@@ -33,7 +33,7 @@ def main() -> None:
     print("| net | topology | seeds | median eval return | paper best | train s (group) |")
     print("|---|---|---|---|---|---|")
     for net, topo in (("ann", [32, 32]), ("snn", [64])):
-        recs = run_group(RunSpec(task="cartpole", net=net, topology=topo, seeds=list(range(args.seeds)),
+        recs = run_group(RunSpec(task="cartpole", net=net, topology=topo, member_seeds=list(range(args.seeds)),
                                  ppo=PPOConfig()))
         med = statistics.median(r["eval_return"] for r in recs if r["eval_return"] is not None)
         print(f"| {net} | {topo} | {args.seeds} | {med:.2f} | {PAPER[net]} | {recs[0]['train_seconds']:.1f} |",
@@ -44,7 +44,7 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for topo in ([64], [256] * 4):
         for net in ("ann", "snn"):
-            r = run_group(RunSpec(task="cartpole", net=net, topology=topo, seeds=[0], ppo=PPOConfig()))[0]
+            r = run_group(RunSpec(task="cartpole", net=net, topology=topo, member_seeds=[0], ppo=PPOConfig()))[0]
             print(f"| {net} | {topo} | {r['train_seconds']:.1f} | {r['eval_seconds']:.2f} | "
                   f"{r['train_seconds'] / 100:.3f} |", flush=True)
 

@@ -78,7 +78,7 @@ def train_seconds(net: str, topology: list[int], seeds: list[int], updates: int,
                   snn: SNNConfig = SNNConfig()) -> tuple[float, float]:
     """(wall, CPU) training seconds of one job (all its seeds), extrapolated to the full budget."""
     c0 = time.process_time()
-    rec = run_group(RunSpec(task="cartpole", net=net, topology=topology, seeds=seeds, threads=threads,
+    rec = run_group(RunSpec(task="cartpole", net=net, topology=topology, member_seeds=seeds, threads=threads,
                             ppo=PPOConfig(updates=updates, eval=False), snn=snn))[0]
     scale = FULL_UPDATES / rec["metrics"]["updates_done"]
     return rec["train_seconds"] * scale, (time.process_time() - c0) * scale
@@ -129,7 +129,7 @@ def main() -> None:
           f"1 seed per job{f' and {args.stack} stacked' if args.stack else ''}\n")
     # Warm-up, large enough for the fused LIF kernels (runners/lif_kernel.py): their
     # one-time compile must not land in a timed cell, where --updates < 100 would scale it up.
-    run_group(RunSpec(task="cartpole", net="snn", topology=[64], seeds=[0], threads=args.threads,
+    run_group(RunSpec(task="cartpole", net="snn", topology=[64], member_seeds=[0], threads=args.threads,
                       ppo=PPOConfig(envs=512, updates=1, eval=False)))
 
     head = "| topology | net | train CPU s/run | eval CPU s/run | CPU s/run | wall s/run |"

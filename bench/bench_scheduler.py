@@ -26,7 +26,7 @@ RESULT = {"status": "ok", "reason": None, "eval_return": 0.0, "eval_return_best"
 
 def noop(spec, on_update=None):
     """A runner that trains nothing: one well-formed record per seed."""
-    return [{"seed": s, "device": spec.device, **RESULT} for s in spec.seeds]
+    return [{"seed": s, "device": spec.device, **RESULT} for s in spec.member_seeds]
 
 
 def main() -> int:

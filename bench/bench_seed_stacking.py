@@ -30,7 +30,7 @@ def main() -> None:
     ppo = PPOConfig(envs=args.envs, updates=args.updates, eval=False)
 
     def spec(seeds):
-        return RunSpec(task="cartpole", net="snn", topology=[64], seeds=seeds, device=args.device, ppo=ppo)
+        return RunSpec(task="cartpole", net="snn", topology=[64], member_seeds=seeds, device=args.device, ppo=ppo)
 
     run_group(spec([0]))  # warm-up (allocator, kernels)
     transitions = args.seeds * args.envs * ppo.rollouts * args.updates

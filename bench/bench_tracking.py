@@ -49,7 +49,7 @@ FULL = TrackingConfig()  # the paper's sizes: 512 + 512 signals of 2000 samples,
 
 
 def setup(net: str, topology: list[int], k: int, device: torch.device):
-    spec = RunSpec(task="tracking", net=net, topology=topology, seeds=list(range(k)), device=str(device))
+    spec = RunSpec(task="tracking", net=net, topology=topology, member_seeds=list(range(k)), device=str(device))
     model = build_tracking_model(spec, FULL).to(device)
     opt = MemberAdam(list(model.parameters()), torch.full((k,), FULL.learning_rate, device=device))
     return model, opt

@@ -1,6 +1,6 @@
 """One job from the command line, for debugging:
 
-    python -m runners task=cartpole net=snn topology=[64] seeds=0,1 ppo.updates=50 checkpoint=policy.pt
+    python -m runners task=cartpole net=snn topology=[64] member_seeds=0,1 ppo.updates=50 checkpoint=policy.pt
     python -m runners evaluate checkpoint=policy.pt [which=final|best] [envs=N]
     python -m runners evaluate checkpoint=policy.pt video=policy.gif [which=best|final] [seed=S] [frames=N]
 
@@ -24,7 +24,7 @@ import time
 
 from . import tasks
 from .run import run_group
-from .spec import RunSpec, check_ranges
+from .spec import LEGACY_SEEDS_KEY, RunSpec, check_ranges
 
 
 def _literal(text: str):
@@ -47,7 +47,7 @@ def parse(argv: list[str]) -> RunSpec:
         for p in parents:
             node = node.setdefault(p, {})
         val = _literal(value)
-        if leaf in ("seeds", "topology") and not parents:
+        if leaf in ("member_seeds", LEGACY_SEEDS_KEY, "topology") and not parents:
             val = [val] if isinstance(val, int) else list(val)
         node[leaf] = val
     try:

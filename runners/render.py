@@ -98,11 +98,11 @@ def rollout(spec, agent, seed: int | None = None, frames: int = 40, stride: int 
     from .tasks import make_env
 
     if seed is None:
-        seed = spec.seeds[0]
-    if seed not in spec.seeds:
-        raise ValueError(f"seed: {seed}; allowed: {', '.join(map(str, spec.seeds))} (the checkpoint's seeds)")
-    m = spec.seeds.index(seed)
-    env = make_env(spec.task, [s + EVAL_SEED_OFFSET for s in spec.seeds], 1, torch.device("cpu"),
+        seed = spec.member_seeds[0]
+    if seed not in spec.member_seeds:
+        raise ValueError(f"seed: {seed}; allowed: {', '.join(map(str, spec.member_seeds))} (the checkpoint's seeds)")
+    m = spec.member_seeds.index(seed)
+    env = make_env(spec.task, [s + EVAL_SEED_OFFSET for s in spec.member_seeds], 1, torch.device("cpu"),
                    **spec.task_options)
     dt = _control_dt(env)
     stride = stride or max(1, round(FRAME_SECONDS / dt))

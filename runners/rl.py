@@ -27,10 +27,10 @@ def build_agent(spec: RunSpec, env_obs_dim: int, env_act_dim: int, device: torch
     """The PPO agent of ``spec``: model (stream INIT, built on the CPU, then
     moved), action noise (stream ACTIONS, on ``device``) and, with
     ``ppo.shuffle``, the minibatch order (stream SHUFFLE, on the CPU)."""
-    model = build_model(spec.net, len(spec.seeds), env_obs_dim, env_act_dim, spec.topology,
-                        member_generators(spec.seeds, "cpu", salt=Stream.INIT), spec.snn, spec.popsan).to(device)
-    shuffle = member_generators(spec.seeds, "cpu", salt=Stream.SHUFFLE) if spec.ppo.shuffle else None
-    return PPO(model, spec.ppo, env_obs_dim, device, member_generators(spec.seeds, device, salt=Stream.ACTIONS),
+    model = build_model(spec.net, len(spec.member_seeds), env_obs_dim, env_act_dim, spec.topology,
+                        member_generators(spec.member_seeds, "cpu", salt=Stream.INIT), spec.snn, spec.popsan).to(device)
+    shuffle = member_generators(spec.member_seeds, "cpu", salt=Stream.SHUFFLE) if spec.ppo.shuffle else None
+    return PPO(model, spec.ppo, env_obs_dim, device, member_generators(spec.member_seeds, device, salt=Stream.ACTIONS),
                shuffle_gens=shuffle)
 
 
@@ -42,10 +42,10 @@ def train(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -
     """
     device = torch.device(spec.device)
     cfg = spec.ppo
-    env = make_env(spec.task, spec.seeds, cfg.envs, device, **spec.task_options)
+    env = make_env(spec.task, spec.member_seeds, cfg.envs, device, **spec.task_options)
     agent = build_agent(spec, env.obs_dim, env.act_dim, device)
 
-    k = len(spec.seeds)
+    k = len(spec.member_seeds)
     best = BestCheckpoint(k, cfg.checkpoint_interval, cfg.write_interval, cfg.rollouts) \
         if cfg.checkpoint_interval > 0 else None
 
@@ -80,7 +80,7 @@ def train(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -
                 "best_score": float(best.score[m]) if has_best[m] else None,
                 "eval_best_seconds": best_seconds} for m in range(k)]
     return member_records(
-        spec.seeds, [bool(a) for a in agent.active], agent.reasons, curve, metrics,
+        spec.member_seeds, [bool(a) for a in agent.active], agent.reasons, curve, metrics,
         train_seconds=train_seconds, eval_seconds=eval_seconds, n_params=agent.model.n_params(), device=str(device),
         eval_return=eval_returns,
         # skrl's best_agent: a run that diverged after its best checkpoint still has one.
@@ -105,7 +105,7 @@ def read_checkpoint(path: str, which: str | None = "final") -> tuple[RunSpec, di
 
 def restore_agent(spec: RunSpec, state: dict, device: torch.device) -> PPO:
     """The agent of ``spec`` on ``device`` with a checkpoint's model and scalers."""
-    env = make_env(spec.task, spec.seeds, 1, device, **spec.task_options)
+    env = make_env(spec.task, spec.member_seeds, 1, device, **spec.task_options)
     agent = build_agent(spec, env.obs_dim, env.act_dim, device)
     agent.load_state_dicts({part: state[part] for part in ("model", "obs_scaler", "value_scaler")})
     return agent
@@ -129,7 +129,7 @@ def evaluate(agent: PPO, spec: RunSpec, device: torch.device) -> list[float]:
     fresh set of evaluation envs (member seeds + EVAL_SEED_OFFSET: the same
     initial states on every call)."""
     cfg = spec.ppo
-    env = make_env(spec.task, [s + EVAL_SEED_OFFSET for s in spec.seeds], cfg.eval_envs or cfg.envs,
+    env = make_env(spec.task, [s + EVAL_SEED_OFFSET for s in spec.member_seeds], cfg.eval_envs or cfg.envs,
                    device, **spec.task_options)
     returns = agent.evaluate(env).tolist()
     synchronize(device)

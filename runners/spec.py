@@ -215,8 +215,11 @@ class RunSpec:
     ``runners.tracking.NETS`` for tracking."""
     topology: list[int] = field(default_factory=lambda: [64])
     """Hidden widths, e.g. [256, 128, 64]."""
-    seeds: list[int] = field(default_factory=lambda: [0])
-    """One member per seed, stacked in one process."""
+    member_seeds: list[int] = field(default_factory=lambda: [0])
+    """The seed of each stacked member, in member order (member m trains with
+    ``member_seeds[m]``). Not ``seeds``: that is the sweep's count of seeds per
+    cell (``seeds=20``); a dict written before the rename (a ledger's job
+    spec, a checkpoint) says ``seeds`` and :meth:`from_dict` still reads it."""
     device: str = "cpu"
     """torch device for networks and (torch) environments."""
     threads: int = 0
@@ -233,11 +236,23 @@ class RunSpec:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "RunSpec":
-        """Build a spec from a plain (possibly nested) dict; unknown keys raise."""
+        """Build a spec from a plain (possibly nested) dict; unknown keys raise.
+        ``seeds``, the old name of ``member_seeds``, is read as it (KeyError if
+        both are given)."""
+        if LEGACY_SEEDS_KEY in d:
+            if "member_seeds" in d:
+                raise KeyError(f"both 'member_seeds' and '{LEGACY_SEEDS_KEY}' (its old name) given; "
+                               "allowed: one of them")
+            d = {("member_seeds" if k == LEGACY_SEEDS_KEY else k): v for k, v in d.items()}
         return dataclass_from_dict(cls, d)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+LEGACY_SEEDS_KEY = "seeds"
+"""What job specs, ledgers and checkpoints written before ``RunSpec.member_seeds``
+call it; :meth:`RunSpec.from_dict` accepts it."""
 
 
 def dataclass_from_dict(cls, d: dict[str, Any], prefix: str = ""):

@@ -259,9 +259,9 @@ def build_tracking_model(spec: RunSpec, opts: TrackingConfig) -> TrackingSNN:
     """The TrackingSNN of ``spec.net`` (see NETS) for the members of ``spec``."""
     if spec.net not in NETS:
         raise ValueError(f"unknown tracking net '{spec.net}'; allowed: {', '.join(NETS)}")
-    gens = member_generators(spec.seeds, "cpu", salt=Stream.INIT)
+    gens = member_generators(spec.member_seeds, "cpu", salt=Stream.INIT)
     cfg = dataclasses.replace(spec.snn, width=starting_width(spec.snn)) if spec.net == "sg_wide" else spec.snn
-    return TrackingSNN(len(spec.seeds), spec.topology, gens, cfg, learnable_decay=spec.net in LEARNED_DECAY,
+    return TrackingSNN(len(spec.member_seeds), spec.topology, gens, cfg, learnable_decay=spec.net in LEARNED_DECAY,
                        learn_readout_decay=opts.learn_readout_decay, tied_width=spec.net == "lsg")
 
 
@@ -330,12 +330,12 @@ def train(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -
     opts = TrackingConfig.from_dict(spec.task_options)
     check_ranges(opts, "task_options.")
     device = torch.device(spec.device)
-    k = len(spec.seeds)
+    k = len(spec.member_seeds)
     train_set, val_set = (d.to(device) for d in make_dataset(opts))
     zero_loss = float(val_set.double().square().mean())
     model = build_tracking_model(spec, opts).to(device)
     opt = MemberAdam(list(model.parameters()), torch.full((k,), opts.learning_rate, device=device))
-    batch_gens = member_generators(spec.seeds, "cpu", salt=Stream.BATCH_ORDER)
+    batch_gens = member_generators(spec.member_seeds, "cpu", salt=Stream.BATCH_ORDER)
     active = torch.ones(k, dtype=torch.bool, device=device)
     reasons: list[str | None] = [None] * k
     curve: dict[str, list] = {"epoch": [], "train_loss": [], "val_loss": []}
@@ -376,7 +376,7 @@ def train(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -
         if decays is not None:
             metrics[m].update({f"decay_{i}": float(b) for i, b in enumerate(decays[m].tolist())})
             metrics[m].update({f"width_{i}": float(w) for i, w in enumerate(widths[m].tolist())})
-    return member_records(spec.seeds, [bool(a) for a in active], reasons, curve, metrics,
+    return member_records(spec.member_seeds, [bool(a) for a in active], reasons, curve, metrics,
                           train_seconds=train_seconds, eval_seconds=eval_seconds, n_params=model.n_params(),
                           device=str(device), eval_loss=curve["val_loss"][-1])
 

@@ -150,14 +150,14 @@ class _Loop:
         self.ledger.finish_job(job, attempt, ev.records, ev.worker, started, now)
         diverged = sum(r["status"] == "diverged" for r in ev.records)
         log.info("done %s in %.1fs%s", job.job_id, now - started, f" ({diverged} diverged)" if diverged else "")
-        self.progress.finished(len(job.seeds), diverged=diverged)
+        self.progress.finished(len(job.member_seeds), diverged=diverged)
         self.feed.done(job, ev.records)
 
     def _pruned(self, job: Job, attempt: int, ev: Event, started: float, now: float) -> None:
         """Stopped on purpose: final, never retried."""
         self.ledger.fail_attempt(job, attempt, Outcome.PRUNED, ev.error, ev.worker, now, final=True, status="pruned")
         log.info("pruned %s after %.1fs: %s", job.job_id, now - started, last_line(ev.error))
-        self.progress.finished(len(job.seeds))
+        self.progress.finished(len(job.member_seeds))
         self.feed.pruned(job, ev.error)
 
     def _failed(self, job: Job, attempt: int, ev: Event, now: float) -> None:
@@ -168,7 +168,7 @@ class _Loop:
                     last_line(ev.error), "; giving up" if final else "; will retry")
         log.info("traceback of %s attempt %d:\n%s", job.job_id, attempt, ev.error)
         if final:
-            self.progress.failed(len(job.seeds))
+            self.progress.failed(len(job.member_seeds))
             self.feed.failed(job, ev.error)
         else:
             self.feed.retry(job)

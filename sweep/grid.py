@@ -37,7 +37,7 @@ def _run(s: session.Session, runs: list[Run]) -> int:
     before = ledger.counts(run_ids)
     log.info("sweep %s: %d runs, %d finished before, %d to run in %d jobs (%d seeds per job)",
              cfg.name, len(runs), before["ok"] + before["diverged"],
-             sum(len(j.seeds) for j in jobs), len(jobs), seeds_per_job(cfg))
+             sum(len(j.member_seeds) for j in jobs), len(jobs), seeds_per_job(cfg))
     if cfg.checkpoints:
         (s.sweep_dir / "checkpoints").mkdir(exist_ok=True)
 
@@ -76,13 +76,13 @@ def print_plan(cfg: SweepConfig, runs: list[Run], jobs: list[Job], finished: set
           f"device {cfg.device}) -> {total_jobs} jobs of (task, net, topology)")
     if ledger_path.exists():
         print(f"ledger {ledger_path}: {n_done} runs already finished; to run: "
-              f"{sum(len(j.seeds) for j in jobs)} runs in {len(jobs)} jobs")
+              f"{sum(len(j.member_seeds) for j in jobs)} runs in {len(jobs)} jobs")
     else:
         print(f"ledger {ledger_path}: new")
     print(f"executor {place.describe(cfg.executor.name)}; max_attempts {cfg.max_attempts}")
     if jobs:
         print(f"first jobs (dispatch order: {cfg.grid.order}):")
         for job in jobs[:5]:
-            print(f"  {job.job_id}  seeds {job.seeds}")
+            print(f"  {job.job_id}  seeds {job.member_seeds}")
         if len(jobs) > 5:
             print(f"  ... and {len(jobs) - 5} more")

@@ -226,7 +226,7 @@ class Ledger:
                 "VALUES (?, ?, ?, ?, ?, ?, 'pending') ON CONFLICT (job_id) DO UPDATE SET "
                 "spec = excluded.spec, status = 'pending'",
                 (job.job_id, job.task, job.net, json.dumps(list(job.topology)),
-                 json.dumps(job.seeds), json.dumps(job.spec)))
+                 json.dumps(job.member_seeds), json.dumps(job.spec)))
             self.con.executemany(
                 "UPDATE runs SET job_id = ?, status = 'pending', reason = NULL WHERE run_id = ?",
                 [(job.job_id, r.run_id) for r in job.runs])
@@ -360,8 +360,8 @@ def check_results(job: Job, results: Any) -> None:
     if not isinstance(results, list) or not all(isinstance(r, dict) for r in results):
         raise ValueError(f"runner returned {type(results).__name__}, expected a list of dicts")
     seeds = sorted(int(r.get("seed", -1)) for r in results)
-    if seeds != sorted(job.seeds):
-        raise ValueError(f"runner returned results for seeds {seeds}, expected {sorted(job.seeds)}")
+    if seeds != sorted(job.member_seeds):
+        raise ValueError(f"runner returned results for seeds {seeds}, expected {sorted(job.member_seeds)}")
     for r in results:
         # Added after the first runners were written: a runner without it has no best checkpoint.
         r.setdefault("eval_return_best", None)

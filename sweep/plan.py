@@ -41,7 +41,7 @@ class Job:
     task: str
     net: str
     topology: tuple[int, ...]
-    seeds: list[int]
+    member_seeds: list[int]
     spec: dict[str, Any]
     """The plain dict for ``runners.RunSpec.from_dict`` (device/threads set at dispatch)."""
     variant: tuple[tuple[str, Any], ...] = ()
@@ -56,11 +56,11 @@ class Job:
 
     @property
     def job_id(self) -> str:
-        return job_id(self.task, self.net, self.topology, self.seeds) + variant_label(self.variant, "@")
+        return job_id(self.task, self.net, self.topology, self.member_seeds) + variant_label(self.variant, "@")
 
     @property
     def runs(self) -> list[Run]:
-        return [Run(self.task, self.net, self.topology, s, self.variant) for s in self.seeds]
+        return [Run(self.task, self.net, self.topology, s, self.variant) for s in self.member_seeds]
 
     @property
     def cost(self) -> float:
@@ -68,7 +68,7 @@ class Job:
         the network type's cost per weight."""
         widths = [8, *self.topology, 8]
         weights = sum(a * b for a, b in zip(widths, widths[1:])) + 1000
-        return len(self.seeds) * weights * NET_COST.get(self.net, 1.0)
+        return len(self.member_seeds) * weights * NET_COST.get(self.net, 1.0)
 
 
 NET_COST = {"snn": 2.0, "popsan": 3.0, "sg": 2.0, "sg_wide": 2.0, "lsg": 2.0, "lsg_fixed": 2.0}
@@ -145,7 +145,7 @@ def expand(cfg: SweepConfig, finished: set[str] = frozenset()) -> list[Job]:
                     jobs.append(Job(cfg.task.name, net, topo, seeds,
                                     job_spec(cfg, net, topo, seeds, variant), variant))
     if cfg.grid.order == "rounds":
-        order = sorted(range(len(jobs)), key=lambda i: (min(jobs[i].seeds) // k, -jobs[i].cost, i))
+        order = sorted(range(len(jobs)), key=lambda i: (min(jobs[i].member_seeds) // k, -jobs[i].cost, i))
     else:
         order = sorted(range(len(jobs)), key=lambda i: (-jobs[i].cost, i))
     return [jobs[i] for i in order]
@@ -158,7 +158,7 @@ def job_spec(cfg: SweepConfig, net: str, topology, seeds: list[int], variant=())
         "task": cfg.task.name,
         "net": net,
         "topology": [int(w) for w in topology],
-        "seeds": [int(s) for s in seeds],
+        "member_seeds": [int(s) for s in seeds],
         "device": cfg.device,
         "threads": 0,
         "ppo": dataclasses.asdict(cfg.ppo),
@@ -185,7 +185,7 @@ def settings(cfg: SweepConfig) -> dict[str, Any]:
     job's spec except its cell and where it runs. A sweep folder keeps one
     value of this; a resumed sweep must match it."""
     spec = job_spec(cfg, "", (), [])
-    for key in ("net", "topology", "seeds", "device", "threads", "checkpoint"):
+    for key in ("net", "topology", "member_seeds", "device", "threads", "checkpoint"):
         spec.pop(key)
     for key in cfg.axes:  # an axis varies within the sweep; more values later add runs
         _set_dotted(spec, key, "<axis>")

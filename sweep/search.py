@@ -102,11 +102,11 @@ class TrialJob(Job):
 
     @property
     def job_id(self) -> str:
-        return f"t{self.number:04d}.{job_id(self.task, self.net, self.topology, self.seeds)}"
+        return f"t{self.number:04d}.{job_id(self.task, self.net, self.topology, self.member_seeds)}"
 
     @property
     def runs(self) -> list[TrialRun]:
-        return [TrialRun(self.task, self.net, self.topology, s, trial=self.number) for s in self.seeds]
+        return [TrialRun(self.task, self.net, self.topology, s, trial=self.number) for s in self.member_seeds]
 
 
 def suggest(trial, s: SearchConfig) -> dict[str, Any]:

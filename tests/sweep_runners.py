@@ -21,9 +21,9 @@ def fake(spec, on_update=None):
     opts = spec.task_options
     time.sleep(float(opts.get("sleep", 0.0)))
     if on_update is not None:
-        on_update(1, {"episode_return": [1.0] * len(spec.seeds)})
+        on_update(1, {"episode_return": [1.0] * len(spec.member_seeds)})
     return [_record(spec, seed, "diverged" if (seed == 1 and spec.net == opts.get("diverge_net"))
-                    else "ok") for seed in spec.seeds]
+                    else "ok") for seed in spec.member_seeds]
 
 
 def unpicklable(spec, on_update=None):
@@ -63,7 +63,7 @@ def hang_once(spec, on_update=None):
 def _once(spec, fault) -> None:
     if not _selected(spec):
         return
-    marker = Path(spec.task_options["marker_dir"]) / f"{spec.net}-{'x'.join(map(str, spec.topology))}-{spec.seeds[0]}"
+    marker = Path(spec.task_options["marker_dir"]) / f"{spec.net}-{'x'.join(map(str, spec.topology))}-{spec.member_seeds[0]}"
     if not marker.exists():
         marker.touch()
         time.sleep(float(spec.task_options.get("sleep", 0.0)))  # "mid-job"

@@ -69,7 +69,7 @@ def test_clip_of_the_best_policy_end_to_end(tmp_path):
     ann = sweep.runs[(sweep.runs["net"] == "ann") & (sweep.runs["arch"] == "[8] * 2")].iloc[0]
     path = policies.checkpoint_path(sweep, ann)
     path.parent.mkdir(parents=True)
-    run_group(RunSpec(task="cartpole", net="ann", topology=[8, 8], seeds=list(range(len(OFFSETS))),
+    run_group(RunSpec(task="cartpole", net="ann", topology=[8, 8], member_seeds=list(range(len(OFFSETS))),
                       ppo=PPOConfig(envs=8, rollouts=8, updates=1, learning_epochs=1, eval_envs=1,
                                     checkpoint_interval=0), checkpoint=str(path)))
     html = report.write_report(tmp_path).read_text()

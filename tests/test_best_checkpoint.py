@@ -62,7 +62,7 @@ def test_no_finished_episode_means_no_checkpoint():
 
 def test_run_records_the_best_checkpoints_evaluation():
     ppo = PPOConfig(envs=32, rollouts=8, updates=6, learning_epochs=2, checkpoint_interval=16, write_interval=8)
-    recs = run_group(RunSpec(task="cartpole", net="snn", topology=[8], seeds=[0, 1], ppo=ppo))
+    recs = run_group(RunSpec(task="cartpole", net="snn", topology=[8], member_seeds=[0, 1], ppo=ppo))
     for r in recs:
         assert r["metrics"]["best_update"] in (2, 4, 6)
         assert np.isfinite(r["eval_return_best"]) and np.isfinite(r["eval_return"])
@@ -70,7 +70,7 @@ def test_run_records_the_best_checkpoints_evaluation():
     for r in recs:
         if r["metrics"]["best_update"] == 6:
             assert r["eval_return_best"] == r["eval_return"]
-    none = run_group(RunSpec(task="cartpole", net="ann", topology=[8], seeds=[0],
+    none = run_group(RunSpec(task="cartpole", net="ann", topology=[8], member_seeds=[0],
                              ppo=PPOConfig(envs=16, rollouts=8, updates=2, learning_epochs=1, checkpoint_interval=0)))
     assert none[0]["eval_return_best"] is None and none[0]["metrics"]["best_update"] is None
 
@@ -109,7 +109,7 @@ def test_a_saved_checkpoint_re_evaluates_to_the_recorded_returns(tmp_path):
 
     path = str(tmp_path / "policy.pt")
     ppo = PPOConfig(envs=32, rollouts=8, updates=6, learning_epochs=2, checkpoint_interval=16, write_interval=8)
-    recs = run_group(RunSpec(task="cartpole", net="snn", topology=[8], seeds=[0, 1], ppo=ppo, checkpoint=path))
+    recs = run_group(RunSpec(task="cartpole", net="snn", topology=[8], member_seeds=[0, 1], ppo=ppo, checkpoint=path))
     assert evaluate_checkpoint(path) == [r["eval_return"] for r in recs]
     assert evaluate_checkpoint(path, "best") == [r["eval_return_best"] for r in recs]
     assert len(evaluate_checkpoint(path, eval_envs=4)) == 2
@@ -128,5 +128,5 @@ def test_a_member_that_diverged_keeps_the_best_checkpoint_it_had():
 
 def test_checkpoint_interval_must_fall_after_an_update():
     with pytest.raises(ValueError, match="multiple of ppo.rollouts"):
-        run_group(RunSpec(task="cartpole", net="ann", topology=[4], seeds=[0],
+        run_group(RunSpec(task="cartpole", net="ann", topology=[4], member_seeds=[0],
                           ppo=PPOConfig(envs=8, rollouts=32, updates=1, learning_epochs=1)))

@@ -189,7 +189,7 @@ def test_member_k_equals_a_one_member_model_with_the_same_seed():
 
 def test_tiny_ppo_run_on_cartpole():
     records = run_group({
-        "task": "cartpole", "net": "popsan", "topology": [16], "seeds": [0, 1], "threads": 1,
+        "task": "cartpole", "net": "popsan", "topology": [16], "member_seeds": [0, 1], "threads": 1,
         "ppo": {"envs": 16, "rollouts": 8, "updates": 2, "learning_epochs": 2, "mini_batches": 2,
                 "eval_envs": 4},
         "popsan": {"critic": [32, 32]},

@@ -19,7 +19,7 @@ def cartpole_checkpoint(tmp_path_factory):
     path = tmp_path_factory.mktemp("ckpt") / "policy.pt"
     ppo = PPOConfig(envs=16, rollouts=8, updates=4, learning_epochs=1, eval_envs=1,
                     checkpoint_interval=16, write_interval=8)
-    recs = run_group(RunSpec(task="cartpole", net="snn", topology=[8], seeds=[0, 1], ppo=ppo,
+    recs = run_group(RunSpec(task="cartpole", net="snn", topology=[8], member_seeds=[0, 1], ppo=ppo,
                              checkpoint=str(path)))
     return path, recs
 

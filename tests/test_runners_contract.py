@@ -79,12 +79,12 @@ def test_run_group_dispatches_through_the_registry(monkeypatch):
 
     def fake(spec, on_update):
         seen.append(spec.task)
-        return member_records(spec.seeds, [True] * len(spec.seeds), [None] * len(spec.seeds), {}, [{}] * 2,
+        return member_records(spec.member_seeds, [True] * len(spec.member_seeds), [None] * len(spec.member_seeds), {}, [{}] * 2,
                               train_seconds=0.0, eval_seconds=0.0, n_params=0, device="cpu", eval_loss=[1.0, 2.0])
 
     monkeypatch.setattr(tasks, "trainer", lambda task: fake)
     # tiny options, in case the fake were bypassed
-    recs = run_group({"task": "tracking", "net": "sg", "seeds": [5, 6],
+    recs = run_group({"task": "tracking", "net": "sg", "member_seeds": [5, 6],
                       "task_options": {"train_signals": 2, "val_signals": 2, "samples": 5, "epochs": 1}})
     assert seen == ["tracking"] and [r["seed"] for r in recs] == [5, 6] and recs[1]["eval_loss"] == 2.0
     assert all(isinstance(r, dict) and list(r) == list(RECORD_FIELDS) for r in recs)
@@ -120,3 +120,16 @@ def test_popsan_draws_follow_the_recorded_order():
 def test_run_record_is_the_one_record_type():
     fields = RunRecord.__dataclass_fields__
     assert tuple(fields) == RECORD_FIELDS
+
+
+def test_spec_dicts_written_before_member_seeds_still_read():
+    """A job spec in an older ledger, or an older checkpoint, names the member
+    seeds ``seeds``; it reads as ``member_seeds``, and naming both is an error."""
+    from runners.spec import RunSpec
+
+    old = {"task": "cartpole", "net": "snn", "topology": [8], "seeds": [3, 5], "ppo": {"updates": 2}}
+    spec = RunSpec.from_dict(old)
+    assert spec.member_seeds == [3, 5] and spec.ppo.updates == 2
+    assert spec == RunSpec.from_dict(spec.to_dict()) and "seeds" not in spec.to_dict()
+    with pytest.raises(KeyError, match="member_seeds"):
+        RunSpec.from_dict({**old, "member_seeds": [3, 5]})

@@ -19,9 +19,9 @@ TINY = dict(envs=32, rollouts=8, updates=3, learning_epochs=2, mini_batches=2)
 @pytest.mark.parametrize("net", ["ann", "snn"])
 def test_stacked_group_equals_single_runs(net):
     """Member k of a K = 3 group trains exactly like a K = 1 run of its seed."""
-    group = run_group(RunSpec(task="cartpole", net=net, topology=[16, 8], seeds=[3, 4, 5], ppo=PPOConfig(**TINY)))
+    group = run_group(RunSpec(task="cartpole", net=net, topology=[16, 8], member_seeds=[3, 4, 5], ppo=PPOConfig(**TINY)))
     for k, seed in enumerate([3, 4, 5]):
-        single = run_group(RunSpec(task="cartpole", net=net, topology=[16, 8], seeds=[seed], ppo=PPOConfig(**TINY)))[0]
+        single = run_group(RunSpec(task="cartpole", net=net, topology=[16, 8], member_seeds=[seed], ppo=PPOConfig(**TINY)))[0]
         assert group[k]["seed"] == seed
         for key in ("episode_return", "policy_loss", "value_loss", "kl", "lr"):
             assert group[k]["curve"][key] == pytest.approx(single["curve"][key], rel=1e-4, abs=1e-5, nan_ok=True), key
@@ -31,7 +31,7 @@ def test_stacked_group_equals_single_runs(net):
 
 
 def test_record_shape_and_param_count():
-    rec = run_group({"task": "cartpole", "net": "snn", "topology": [8], "seeds": [0],
+    rec = run_group({"task": "cartpole", "net": "snn", "topology": [8], "member_seeds": [0],
                      "ppo": dict(TINY, updates=1)})[0]
     assert set(rec) == {"seed", "status", "reason", "eval_return", "eval_return_best", "eval_loss", "train_seconds",
                         "eval_seconds", "n_params", "device", "metrics", "curve"}
@@ -153,8 +153,8 @@ def test_update_recomputes_the_rollout_from_stored_state(bptt):
 @pytest.mark.slow
 def test_compiled_loss_trains_like_eager():
     """ppo.compile only fuses kernels: the same run, compiled, gives the same curve."""
-    eager = run_group(RunSpec(task="cartpole", net="snn", topology=[16], seeds=[0], ppo=PPOConfig(**TINY)))[0]
-    comp = run_group(RunSpec(task="cartpole", net="snn", topology=[16], seeds=[0],
+    eager = run_group(RunSpec(task="cartpole", net="snn", topology=[16], member_seeds=[0], ppo=PPOConfig(**TINY)))[0]
+    comp = run_group(RunSpec(task="cartpole", net="snn", topology=[16], member_seeds=[0],
                              ppo=PPOConfig(**TINY, compile=True)))[0]
     assert comp["curve"]["policy_loss"] == pytest.approx(eager["curve"]["policy_loss"], rel=1e-3, abs=1e-5)
     assert comp["eval_return"] == pytest.approx(eager["eval_return"], rel=1e-3)
@@ -168,7 +168,7 @@ def test_compiled_loss_stays_compiled_across_many_shapes_in_one_process():
 
     graphs = [counters["stats"]["unique_graphs"]]
     for width in range(1, 11):   # 10 topologies, more than dynamo's default limit of 8
-        run_group(RunSpec(task="cartpole", net="ann", topology=[width], seeds=[0],
+        run_group(RunSpec(task="cartpole", net="ann", topology=[width], member_seeds=[0],
                           ppo=PPOConfig(**dict(TINY, updates=1), compile=True)))
         graphs.append(counters["stats"]["unique_graphs"])
     assert all(b > a for a, b in zip(graphs, graphs[1:])), graphs   # every topology compiled
@@ -180,7 +180,7 @@ def test_chunked_minibatches_give_the_same_training(net):
     summation order: the same curves as one forward over the whole minibatch."""
     curves = []
     for chunk_samples in (-1, 3 * 20):   # 20 samples per member per chunk, last chunk short
-        recs = run_group(RunSpec(task="cartpole", net=net, topology=[16], seeds=[0, 1, 2],
+        recs = run_group(RunSpec(task="cartpole", net=net, topology=[16], member_seeds=[0, 1, 2],
                                  ppo=PPOConfig(**TINY, chunk_samples=chunk_samples)))
         curves.append([r["curve"] for r in recs])
     for whole, chunked in zip(*curves):
@@ -222,11 +222,11 @@ def test_shuffled_minibatches_cover_each_sequence_once_per_epoch_and_stack():
         assert all(torch.equal(mb.advantages[0, k], mb.obs[0, k, :, 0]) for mb in mbs)  # fields stay aligned
     assert not torch.equal(mbs[0].obs[0, 0], mbs[0].obs[0, 1])  # members draw their own order
     assert not torch.equal(mbs[0].obs[0, 0, :, 0], torch.arange(n // 4, dtype=torch.float32))
-    group = run_group(RunSpec(task="cartpole", net="ann", topology=[8], seeds=[3, 4], ppo=ppo))
-    single = run_group(RunSpec(task="cartpole", net="ann", topology=[8], seeds=[4], ppo=ppo))[0]
+    group = run_group(RunSpec(task="cartpole", net="ann", topology=[8], member_seeds=[3, 4], ppo=ppo))
+    single = run_group(RunSpec(task="cartpole", net="ann", topology=[8], member_seeds=[4], ppo=ppo))[0]
     for key in ("policy_loss", "value_loss", "kl"):
         assert group[1]["curve"][key] == pytest.approx(single["curve"][key], rel=1e-4, abs=1e-5), key
-    contiguous = run_group(RunSpec(task="cartpole", net="ann", topology=[8], seeds=[4],
+    contiguous = run_group(RunSpec(task="cartpole", net="ann", topology=[8], member_seeds=[4],
                                    ppo=PPOConfig(**{**TINY, "mini_batches": 4})))[0]
     assert contiguous["curve"]["policy_loss"] != single["curve"]["policy_loss"]
 

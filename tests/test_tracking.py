@@ -22,7 +22,7 @@ TINY = {"train_signals": 32, "val_signals": 16, "samples": 60, "batch_size": 8, 
 
 
 def tiny_spec(net="sg", seeds=(0,), topology=(8,), **opts) -> dict:
-    return {"task": "tracking", "net": net, "topology": list(topology), "seeds": list(seeds),
+    return {"task": "tracking", "net": net, "topology": list(topology), "member_seeds": list(seeds),
             "task_options": {**TINY, **opts}}
 
 
