@@ -35,6 +35,14 @@ def describe_range(rng: tuple) -> str:
     return f"within {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
 
 
+def in_range(value: float, rng: tuple) -> bool:
+    """Whether ``value`` lies in a :func:`within` range ``(low, high, low_open,
+    high_open)``; NaN never does. in_range(1.0, (0, 1, False, True)) -> False."""
+    low, high, low_open, high_open = rng
+    return value == value and (low is None or (value > low if low_open else value >= low)) \
+        and (high is None or (value < high if high_open else value <= high))
+
+
 def check_ranges(obj, prefix: str = "") -> None:
     """Raise ValueError('key: value; allowed: RANGE') for the first field of
     ``obj`` (a dataclass, nested ones included) outside its :func:`within` range."""
@@ -46,10 +54,7 @@ def check_ranges(obj, prefix: str = "") -> None:
         rng = f.metadata.get("range")
         if rng is None or isinstance(value, bool) or not isinstance(value, (int, float)):
             continue
-        low, high, low_open, high_open = rng
-        ok = value == value and (low is None or (value > low if low_open else value >= low)) \
-            and (high is None or (value < high if high_open else value <= high))
-        if not ok:
+        if not in_range(value, rng):
             raise ValueError(f"{prefix}{f.name}: {value!r}; allowed: {describe_range(rng)}")
 
 

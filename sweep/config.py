@@ -27,7 +27,7 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 
 from runners.tasks import check_options
 from runners.spec import (RESETS, SURROGATES, VALUE_SCALER_UPDATES, PopSANConfig, PPOConfig, SNNConfig,
-                          check_ranges, describe_range, within)
+                          check_ranges, describe_range, in_range, within)
 
 def _conf_dir() -> Path:
     """conf/ of the checkout, or the copy an installed wheel carries as sweep/conf/."""
@@ -424,11 +424,8 @@ def check_spans(obj, prefix: str = "") -> None:
         rng, value = f.metadata.get("range"), getattr(obj, f.name)
         if rng is None or not isinstance(value, list):
             continue
-        low, high, low_open, high_open = rng
-        inside = all((low is None or (v > low if low_open else v >= low))
-                     and (high is None or (v < high if high_open else v <= high)) for v in value)
-        if len(value) != 2 or value[0] > value[1] or not inside:
-            rule = describe_range(rng) if high is not None else f"low {describe_range(rng)}"
+        if len(value) != 2 or value[0] > value[1] or not all(in_range(v, rng) for v in value):
+            rule = describe_range(rng) if rng[1] is not None else f"low {describe_range(rng)}"
             raise ConfigError(f"{prefix}{f.name}: {list(value)}; allowed: [low, high], low <= high, {rule}")
 
 
