@@ -25,9 +25,6 @@ BEST = 10
 LEGEND_MAX = 20
 """A plot with more legend entries (one per trial) drops its legend."""
 
-PARAMS = ("net", "layers", "width", "decay", "threshold", "surrogate", "surrogate_width")
-"""The search space's parameter names, in table order (sweep.search.suggest)."""
-
 
 def read_trials(sources) -> pd.DataFrame:
     """The ``trials`` tables of one or several ledgers, one row per trial:
@@ -82,6 +79,29 @@ def study_from_trials(trials: pd.DataFrame):
     return study
 
 
+def param_names(trials: pd.DataFrame) -> list[str]:
+    """The search space's parameter names, as the ledger's trials store them:
+    every name in some trial's ``params``, in the order the trials drew them
+    (sweep.search.SPACE's order, which Optuna keeps). Read from the rows, not
+    listed here: analysis never imports sweep, and a ledger of an older or
+    newer space reports its own names.
+
+        rows with params {"net", "layers"} then {"net", "layers", "decay"} -> ["net", "layers", "decay"]"""
+    names: dict[str, None] = {}
+    for params in trials["params"]:
+        names.update(dict.fromkeys(params))
+    return list(names)
+
+
+def param_digits(trials: pd.DataFrame) -> dict[str, int]:
+    """Decimals per numeric parameter, from the stored Optuna distributions:
+    0 for an int range, 3 for a float range (categorical ones have none)."""
+    kinds = {name: json.loads(d)["name"] if isinstance(d, str) else d.get("name")
+             for dists in trials["distributions"] for name, d in dists.items()}
+    return {name: {"IntDistribution": 0, "FloatDistribution": 3}[kind]
+            for name, kind in kinds.items() if kind in ("IntDistribution", "FloatDistribution")}
+
+
 def state_counts(trials: pd.DataFrame) -> dict[str, int]:
     """Trials per state, interrupted ones apart (``INTERRUPTED``)."""
     interrupted = trials["user_attrs"].map(lambda a: bool(a.get("interrupted")))
@@ -97,12 +117,13 @@ def best_trials(trials: pd.DataFrame, n: int = BEST) -> pd.DataFrame:
     done = trials[(trials["state"] == "COMPLETE") & trials["value"].notna()]
     if done.empty:
         return pd.DataFrame()
+    names = param_names(trials)
     ascending = done["direction"].iloc[0] == "minimize"
     done = done.sort_values(["value", "number"], ascending=[ascending, True]).head(n)
     rows = []
     for row in done.itertuples(index=False):
         rec = {"trial": int(row.number), "value": float(row.value)}
-        rec.update({p: row.params.get(p, np.nan) for p in PARAMS})
+        rec.update({p: row.params.get(p, np.nan) for p in names})
         rows.append(rec)
     out = pd.DataFrame(rows)
     keep = [c for c in out.columns if c in ("trial", "value") or out[c].notna().any()]
@@ -164,8 +185,7 @@ def section(b, trials: pd.DataFrame) -> None:
             continue
         b.table(best, f"search_{name}_best", f"Study {name}: best {len(best)} complete trials "
                 "(value = median evaluation return over seeds)",
-                digits={"trial": 0, "layers": 0, "width": 0, "value": 2, "decay": 3,
-                        "threshold": 3, "surrogate_width": 3})
+                digits={"trial": 0, "value": 2, **param_digits(rows)})
         study = study_from_trials(rows)
         figs = [(vis.plot_optimization_history, f"search_{name}_history",
                  "Optimisation history: each complete trial's value and the best so far."),
@@ -188,7 +208,7 @@ def section(b, trials: pd.DataFrame) -> None:
         mixed = len({t.params.get("net") for t in complete}) > 1
         # The SNN's neuron parameters do not exist for other nets: across nets
         # only the shared axes, then the SNN trials with all of theirs.
-        shared = [p for p in ("net", "layers", "width") if all(p in t.params for t in complete)]
+        shared = [p for p in param_names(rows) if all(p in t.params for t in complete)]
         fig = _figure(vis.plot_parallel_coordinate, study, params=shared if mixed else None)
         b.figure(fig, f"search_{name}_parallel", f"Study {name}: parallel coordinates of the "
                  "complete trials (colour = value)" + (" over the parameters all nets share."

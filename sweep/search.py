@@ -109,17 +109,54 @@ class TrialJob(Job):
         return [TrialRun(self.task, self.net, self.topology, s, trial=self.number) for s in self.member_seeds]
 
 
+@dataclass(frozen=True)
+class Param:
+    """One parameter of the search space."""
+
+    name: str
+    """The trial's parameter: Optuna's name, and the key in the ledger's
+    ``trials.params`` (the report takes its columns from there)."""
+    space: str
+    """The :class:`~sweep.config.SearchConfig` field holding its [low, high]
+    range or its choices."""
+    kind: str
+    """int | float (a range) | categorical (a list of choices)."""
+    log: bool = False
+    """Sampled on a log scale."""
+    snn: str = ""
+    """The ``runners.spec.SNNConfig`` field it sets, drawn for SNN trials
+    only; "" for the network's shape (net, layers, width), drawn for every trial."""
+
+
+SPACE = (
+    Param("net", "nets", "categorical"),
+    Param("layers", "layers", "int"),
+    Param("width", "widths", "int", log=True),
+    Param("decay", "decay", "float", snn="decay"),
+    Param("threshold", "threshold", "float", log=True, snn="threshold"),
+    Param("surrogate", "surrogates", "categorical", snn="surrogate"),
+    Param("surrogate_width", "surrogate_width", "float", log=True, snn="width"),
+)
+"""The search space, in the order a trial draws it: a seeded sampler's draws
+follow this order, and so do the report's columns (Optuna keeps a trial's
+params in the order they were drawn). One table for the names, their
+ranges' fields and the SNN fields they set."""
+
+
 def suggest(trial, s: SearchConfig) -> dict[str, Any]:
-    """The trial's network, define-by-run: net, layers, width, and for an SNN
-    decay, threshold, surrogate and surrogate_width (names as in ``params``)."""
-    params = {"net": trial.suggest_categorical("net", list(s.nets)),
-              "layers": trial.suggest_int("layers", *s.layers),
-              "width": trial.suggest_int("width", *s.widths, log=True)}
-    if params["net"] == "snn":
-        params["decay"] = trial.suggest_float("decay", *s.decay)
-        params["threshold"] = trial.suggest_float("threshold", *s.threshold, log=True)
-        params["surrogate"] = trial.suggest_categorical("surrogate", list(s.surrogates))
-        params["surrogate_width"] = trial.suggest_float("surrogate_width", *s.surrogate_width, log=True)
+    """The trial's network, define-by-run in :data:`SPACE`'s order: net,
+    layers, width, and for an SNN its neuron parameters."""
+    params: dict[str, Any] = {}
+    for p in SPACE:
+        if p.snn and params["net"] != "snn":
+            continue
+        values = getattr(s, p.space)
+        if p.kind == "categorical":
+            params[p.name] = trial.suggest_categorical(p.name, list(values))
+        elif p.kind == "int":
+            params[p.name] = trial.suggest_int(p.name, *values, log=p.log)
+        else:
+            params[p.name] = trial.suggest_float(p.name, *values, log=p.log)
     return params
 
 
@@ -130,10 +167,9 @@ def trial_job(cfg: SweepConfig, number: int, params: dict[str, Any], ref: dict |
     topology = (int(params["width"]),) * int(params["layers"])
     seeds = list(range(cfg.seeds))
     spec = job_spec(cfg, params["net"], topology, seeds)
-    for key, field_name in (("decay", "decay"), ("threshold", "threshold"),
-                            ("surrogate", "surrogate"), ("surrogate_width", "width")):
-        if key in params:
-            spec["snn"][field_name] = params[key]
+    for p in SPACE:
+        if p.snn and p.name in params:
+            spec["snn"][p.snn] = params[p.name]
     return TrialJob(cfg.task.name, params["net"], topology, seeds, spec, hook=PRUNING_HOOK if ref else "",
                     hook_args=ref, number=number)
 
@@ -381,10 +417,11 @@ def print_plan(cfg: SweepConfig, sweep_dir: Path, study_name: str) -> None:
     journal = sweep_dir / JOURNAL
     print(f"search {cfg.name}: task {cfg.task.name}, study {study_name}, {s.n_trials} trials, "
           f"sampler {s.sampler}, pruner {s.pruner}, {cfg.seeds} seeds stacked per trial")
-    print(f"space: nets {list(s.nets)}, layers {list(s.layers)}, widths {list(s.widths)} (log)"
-          + (f"; snn: decay {list(s.decay)}, threshold {list(s.threshold)} (log), surrogates "
-             f"{list(s.surrogates)}, surrogate_width {list(s.surrogate_width)} (log)"
-             if "snn" in s.nets else ""))
+    def span(p: Param) -> str:
+        return f"{p.space} {list(getattr(s, p.space))}" + (" (log)" if p.log else "")
+
+    print(f"space: {', '.join(span(p) for p in SPACE if not p.snn)}"
+          + (f"; snn: {', '.join(span(p) for p in SPACE if p.snn)}" if "snn" in s.nets else ""))
     if journal.exists():
         import optuna
 

@@ -232,3 +232,30 @@ def test_sigkilled_driver_then_rerun_finishes_the_study(tmp_path):
         reasons = query(tmp_path, "SELECT DISTINCT status, reason FROM runs WHERE job_id = ?",
                         t.user_attrs["job_id"])
         assert [r[0] for r in reasons] == ["failed"] and "driver stopped" in reasons[0][1]
+
+
+def test_one_table_names_the_space():
+    """sweep.search.SPACE names every range and choice list of SearchConfig
+    once, and the report takes its columns and decimals from the stored trials."""
+    import dataclasses
+
+    import pandas as pd
+    from optuna.distributions import (CategoricalDistribution, FloatDistribution, IntDistribution,
+                                      distribution_to_json)
+
+    from analysis.search import param_digits, param_names
+    from runners.spec import SNNConfig
+    from sweep.config import SearchConfig
+    from sweep.search import SPACE
+
+    space_fields = {f.name for f in dataclasses.fields(SearchConfig)
+                    if isinstance(getattr(SearchConfig(), f.name), list)}  # ranges and choice lists
+    assert sorted(p.space for p in SPACE) == sorted(space_fields)
+    assert {p.snn for p in SPACE if p.snn} <= {f.name for f in dataclasses.fields(SNNConfig)}
+    dists = {"net": CategoricalDistribution(["ann", "snn"]), "layers": IntDistribution(1, 4),
+             "decay": FloatDistribution(0.0, 0.9)}
+    rows = pd.DataFrame({"params": [{"net": "ann", "layers": 1}, {"net": "snn", "layers": 2, "decay": 0.2}],
+                         "distributions": [{k: distribution_to_json(d) for k, d in dists.items() if k != "decay"},
+                                           {k: distribution_to_json(d) for k, d in dists.items()}]})
+    assert param_names(rows) == ["net", "layers", "decay"]
+    assert param_digits(rows) == {"layers": 0, "decay": 3}
