@@ -44,7 +44,7 @@ from bench.common import machine_line, set_threads  # noqa: E402
 from runners import PPOConfig, RunSpec, SNNConfig, run_group  # noqa: E402
 from runners.models import build_model  # noqa: E402
 from runners.ppo import PPO  # noqa: E402
-from runners.rng import EVAL_SEED_OFFSET, member_generators  # noqa: E402
+from runners.rng import EVAL_SEED_OFFSET, Stream, member_generators  # noqa: E402
 from runners.tasks import make_env  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,8 +93,8 @@ def eval_seconds(net: str, topology: list[int], seeds: list[int], steps: int,
     cfg = PPOConfig()
     env = make_env("cartpole", [s + EVAL_SEED_OFFSET for s in seeds], cfg.envs)
     model = build_model(net, len(seeds), env.obs_dim, env.act_dim, topology,
-                        member_generators(seeds, "cpu", salt=2), snn)
-    agent = PPO(model, cfg, env.obs_dim, torch.device("cpu"), member_generators(seeds, "cpu", salt=3))
+                        member_generators(seeds, "cpu", salt=Stream.INIT), snn)
+    agent = PPO(model, cfg, env.obs_dim, torch.device("cpu"), member_generators(seeds, "cpu", salt=Stream.ACTIONS))
     obs, state = env.reset(), model.initial_state(env.envs, "cpu")
     t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):

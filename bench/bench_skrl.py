@@ -45,7 +45,7 @@ from bench.common import machine_line, set_threads  # noqa: E402
 from runners.envs.cartpole import Cartpole  # noqa: E402
 from runners.models import build_model  # noqa: E402
 from runners.ppo import PPO, EpisodeTracker, train  # noqa: E402
-from runners.rng import EVAL_SEED_OFFSET, member_generators  # noqa: E402
+from runners.rng import EVAL_SEED_OFFSET, Stream, member_generators  # noqa: E402
 from runners.spec import PPOConfig  # noqa: E402
 
 HIDDEN = [32, 32]
@@ -102,8 +102,9 @@ def _timed(obj, name: str, clock: Clock) -> None:
 def run_ours(seeds: list[int], cfg: PPOConfig) -> dict:
     """Our PPO on K = len(seeds) members stacked in one job (K = 1: one seed)."""
     env = Cartpole(seeds, cfg.envs)
-    model = build_model("ann", len(seeds), env.obs_dim, env.act_dim, HIDDEN, member_generators(seeds, "cpu", salt=2))
-    agent = PPO(model, cfg, env.obs_dim, torch.device("cpu"), member_generators(seeds, "cpu", salt=3))
+    model = build_model("ann", len(seeds), env.obs_dim, env.act_dim, HIDDEN,
+                        member_generators(seeds, "cpu", salt=Stream.INIT))
+    agent = PPO(model, cfg, env.obs_dim, torch.device("cpu"), member_generators(seeds, "cpu", salt=Stream.ACTIONS))
     upd, total = Clock(), Clock()
     _timed(agent, "update", upd)
     with total:
@@ -149,8 +150,9 @@ def check_same_update(seed: int, cfg: PPOConfig) -> tuple[float, int]:
     from bench.skrl_adapter import CartpoleVectorEnv, make_skrl_agent
 
     env = Cartpole([seed], cfg.envs)
-    model = build_model("ann", 1, env.obs_dim, env.act_dim, HIDDEN, member_generators([seed], "cpu", salt=2))
-    ours = PPO(model, cfg, env.obs_dim, torch.device("cpu"), member_generators([seed], "cpu", salt=3))
+    model = build_model("ann", 1, env.obs_dim, env.act_dim, HIDDEN,
+                        member_generators([seed], "cpu", salt=Stream.INIT))
+    ours = PPO(model, cfg, env.obs_dim, torch.device("cpu"), member_generators([seed], "cpu", salt=Stream.ACTIONS))
     skrl_env = wrap_env(CartpoleVectorEnv(seed, cfg.envs), wrapper="gymnasium", verbose=False)
     theirs = make_skrl_agent(skrl_env, HIDDEN, cfg)
     theirs.init({"timesteps": cfg.updates * cfg.rollouts})
@@ -205,7 +207,7 @@ def check_same_update(seed: int, cfg: PPOConfig) -> tuple[float, int]:
     return worst, lr_differs
 
 
-def main() -> None:
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=16,
                     help="seeds per implementation (about 1 in 4 fails with either library: returns need many)")
@@ -218,77 +220,106 @@ def main() -> None:
                          "its first compile is timed separately and excluded")
     ap.add_argument("--quick", action="store_true", help="2 seeds (timing ratio; returns are indicative only)")
     ap.add_argument("--check-seed", type=int, default=1, help="seed of the teacher-forced update check (-1: skip)")
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     if args.quick:
         args.seeds = 2
-    set_threads(args.threads)
+    return args
+
+
+def quiet_skrl() -> str:
+    """Silence skrl's and torch's chatter; returns skrl's version."""
     warnings.filterwarnings("ignore", category=UserWarning)
     import logging
 
     import skrl
 
     skrl.logger.setLevel(logging.WARNING)
-    cfg = PPOConfig(envs=args.envs, updates=args.updates)
-    seeds = list(range(args.seeds))
-    print(machine_line(args.threads), f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}",
-          f"skrl={skrl.__version__}")
-    print(f"ANN {HIDDEN}, {cfg.envs} envs x {cfg.rollouts} rollouts x {cfg.updates} updates, "
-          f"{cfg.learning_epochs} epochs, {cfg.mini_batches} minibatch, seeds {seeds[0]}..{seeds[-1]}\n")
-    impls = ["ours", "skrl"]
-    cfgs = {"ours": cfg}
-    if args.compile:
-        impls.insert(1, "ours+compile")
-        cfgs["ours+compile"] = dataclasses.replace(cfg, compile=True)
+    return skrl.__version__
+
+
+def implementations(cfg: PPOConfig, compile: bool) -> dict[str, PPOConfig | None]:
+    """The implementations in run order, ours first and skrl (config None:
+    it takes ``cfg``) last; with ``compile``, ours+compile between them,
+    after its first compile, timed and printed here (excluded from the runs)."""
+    impls: dict[str, PPOConfig | None] = {"ours": cfg}
+    if compile:
+        impls["ours+compile"] = dataclasses.replace(cfg, compile=True)
         cache = Path(os.environ.get("TORCHINDUCTOR_CACHE_DIR") or Path(tempfile.gettempdir()) /
                      f"torchinductor_{getpass.getuser()}")
         warm = cache.is_dir() and any(cache.iterdir())
         t0 = time.perf_counter()
-        run_ours([0], dataclasses.replace(cfgs["ours+compile"], updates=1))
+        run_ours([0], dataclasses.replace(impls["ours+compile"], updates=1))
         print(f"ours+compile: ppo.compile=true, first compile and 1 update {time.perf_counter() - t0:.1f} s wall "
               f"({'warm' if warm else 'cold'} on-disk compile cache {cache}; excluded below: a sweep worker "
               f"pays it once per shape)\n")
+    impls["skrl"] = None
+    return impls
+
+
+def run_interleaved(impls: dict[str, PPOConfig | None], cfg: PPOConfig, seeds: list[int]) -> dict[str, list[dict]]:
+    """Every implementation on every seed, one seed at a time, even seeds in
+    run order and odd seeds reversed (load drifts hit all); prints one table
+    row per run as it ends. Returns the runs by implementation."""
     runs = {impl: [] for impl in impls}
-    fns = {"skrl": lambda seed: run_skrl(seed, cfg)}
-    for impl in impls[:-1]:
-        fns[impl] = lambda seed, c=cfgs[impl]: run_ours([seed], c)
+    fns = {impl: (lambda seed: run_skrl(seed, cfg)) if c is None else (lambda seed, c=c: run_ours([seed], c))
+           for impl, c in impls.items()}
+    order = list(impls)
     print("| seed | impl | wall s/update | CPU s/update | CPU update | CPU rollout | eval return | load(1m) |")
     print("|---|---|---|---|---|---|---|---|")
     for seed in seeds:
-        for impl in (impls if seed % 2 == 0 else impls[::-1]):
+        for impl in (order if seed % 2 == 0 else order[::-1]):
             r = fns[impl](seed)
             runs[impl].append(r)
             n = r["updates"]
             print(f"| {seed} | {impl} | {r['total'].wall / n:.4f} | {r['total'].cpu / n:.4f} | "
                   f"{r['update'].cpu / n:.4f} | {(r['total'].cpu - r['update'].cpu) / n:.4f} | "
                   f"{r['eval'][0]:.2f} | {os.getloadavg()[0]:.2f} |", flush=True)
-    stacked = None
-    if not args.no_stack and args.seeds > 1:
-        stacked = run_ours(seeds, cfg)
-        k, n = args.seeds, stacked["updates"]
-        print(f"| {seeds[0]}..{seeds[-1]} | ours, {k} stacked (per seed) | {stacked['total'].wall / n / k:.4f} | "
-              f"{stacked['total'].cpu / n / k:.4f} | {stacked['update'].cpu / n / k:.4f} | "
-              f"{(stacked['total'].cpu - stacked['update'].cpu) / n / k:.4f} | "
-              f"{', '.join(f'{x:.2f}' for x in stacked['eval'])} | {os.getloadavg()[0]:.2f} |", flush=True)
+    return runs
 
-    def med(impl, f):
-        return statistics.median(f(r) / r["updates"] for r in runs[impl])
 
-    def rets(impl):
-        return [r["eval"][0] for r in runs[impl]]
+def run_stacked(seeds: list[int], cfg: PPOConfig) -> dict:
+    """Ours with every seed stacked in one job; prints its row (per seed)."""
+    stacked = run_ours(seeds, cfg)
+    k, n = len(seeds), stacked["updates"]
+    print(f"| {seeds[0]}..{seeds[-1]} | ours, {k} stacked (per seed) | {stacked['total'].wall / n / k:.4f} | "
+          f"{stacked['total'].cpu / n / k:.4f} | {stacked['update'].cpu / n / k:.4f} | "
+          f"{(stacked['total'].cpu - stacked['update'].cpu) / n / k:.4f} | "
+          f"{', '.join(f'{x:.2f}' for x in stacked['eval'])} | {os.getloadavg()[0]:.2f} |", flush=True)
+    return stacked
 
+
+def median_per_update(runs: list[dict], f) -> float:
+    """Median over runs of f(run) / its updates: seconds per update."""
+    return statistics.median(f(r) / r["updates"] for r in runs)
+
+
+def returns(runs: list[dict]) -> list[float]:
+    """The evaluation return of each (one-member) run."""
+    return [r["eval"][0] for r in runs]
+
+
+def print_summary(runs: dict[str, list[dict]]) -> None:
+    """One row per implementation: median times per update and the returns."""
     print("\n| impl | median wall s/update | median CPU s/update | CPU update | CPU rollout | "
           "mean eval return | median eval return | min | seeds >= 475 |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for impl in impls:
-        x = rets(impl)
-        print(f"| {impl} | {med(impl, lambda r: r['total'].wall):.4f} | {med(impl, lambda r: r['total'].cpu):.4f} | "
-              f"{med(impl, lambda r: r['update'].cpu):.4f} | "
-              f"{med(impl, lambda r: r['total'].cpu - r['update'].cpu):.4f} | {statistics.mean(x):.2f} | "
+    for impl, rs in runs.items():
+        x = returns(rs)
+        print(f"| {impl} | {median_per_update(rs, lambda r: r['total'].wall):.4f} | "
+              f"{median_per_update(rs, lambda r: r['total'].cpu):.4f} | "
+              f"{median_per_update(rs, lambda r: r['update'].cpu):.4f} | "
+              f"{median_per_update(rs, lambda r: r['total'].cpu - r['update'].cpu):.4f} | {statistics.mean(x):.2f} | "
               f"{statistics.median(x):.2f} | {min(x):.2f} | {sum(v >= 475 for v in x)}/{len(x)} |")
     print()
-    for impl in impls[:-1]:
+
+
+def print_ratios(runs: dict[str, list[dict]], stacked: dict | None, n_seeds: int) -> None:
+    """The ratio lines: skrl's time per update over each of ours (target >=
+    1.5x), over ours stacked, and each of ours' returns over skrl's (within 5%)."""
+    ours = [impl for impl in runs if impl != "skrl"]
+    for impl in ours:
         def ratio(f):
-            return med("skrl", f) / med(impl, f)
+            return median_per_update(runs["skrl"], f) / median_per_update(runs[impl], f)
 
         wall, cpu = ratio(lambda r: r["total"].wall), ratio(lambda r: r["total"].cpu)
         print(f"ratio skrl/{impl} s/update: wall {wall:.2f}x, CPU {cpu:.2f}x "
@@ -296,21 +327,42 @@ def main() -> None:
               f"rollout {ratio(lambda r: r['total'].cpu - r['update'].cpu):.2f}x CPU); "
               f"target >= 1.5x: {'met' if min(wall, cpu) >= 1.5 else 'NOT met'}")
     if stacked is not None:
-        per_seed = stacked["total"].cpu / stacked["updates"] / args.seeds
-        print(f"ratio skrl/ours-{args.seeds}-stacked CPU s/update per seed: "
-              f"{med('skrl', lambda r: r['total'].cpu) / per_seed:.2f}x")
-    for impl in impls[:-1]:
-        mean_r = statistics.mean(rets(impl)) / statistics.mean(rets("skrl"))
-        med_r = statistics.median(rets(impl)) / statistics.median(rets("skrl"))
+        per_seed = stacked["total"].cpu / stacked["updates"] / n_seeds
+        print(f"ratio skrl/ours-{n_seeds}-stacked CPU s/update per seed: "
+              f"{median_per_update(runs['skrl'], lambda r: r['total'].cpu) / per_seed:.2f}x")
+    for impl in ours:
+        mean_r = statistics.mean(returns(runs[impl])) / statistics.mean(returns(runs["skrl"]))
+        med_r = statistics.median(returns(runs[impl])) / statistics.median(returns(runs["skrl"]))
         print(f"ratio {impl}/skrl eval return: median {med_r:.3f}, mean {mean_r:.3f}; within 5%: "
               f"median {'yes' if abs(med_r - 1) <= 0.05 else 'NO'}, mean {'yes' if abs(mean_r - 1) <= 0.05 else 'NO'}"
-              + (f" (only {args.seeds} seeds: a seed that fails, as some do with either library, decides it)"
-                 if args.seeds < 16 else ""))
+              + (f" (only {n_seeds} seeds: a seed that fails, as some do with either library, decides it)"
+                 if n_seeds < 16 else ""))
+
+
+def print_update_check(seed: int, cfg: PPOConfig) -> None:
+    """The teacher-forced check's line (:func:`check_same_update`)."""
+    worst, lr_differs = check_same_update(seed, cfg)
+    print(f"same-update check (seed {seed}, {cfg.updates} teacher-forced updates on our rollouts): "
+          f"worst relative parameter difference {worst:.1e}, updates with a different lr {lr_differs}/{cfg.updates} "
+          f"({'same semantics' if worst < 1e-3 and not lr_differs else 'DIFFERENT'})")
+
+
+def main() -> None:
+    args = parse_args()
+    set_threads(args.threads)
+    skrl_version = quiet_skrl()
+    cfg = PPOConfig(envs=args.envs, updates=args.updates)
+    seeds = list(range(args.seeds))
+    print(machine_line(args.threads), f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}",
+          f"skrl={skrl_version}")
+    print(f"ANN {HIDDEN}, {cfg.envs} envs x {cfg.rollouts} rollouts x {cfg.updates} updates, "
+          f"{cfg.learning_epochs} epochs, {cfg.mini_batches} minibatch, seeds {seeds[0]}..{seeds[-1]}\n")
+    runs = run_interleaved(implementations(cfg, args.compile), cfg, seeds)
+    stacked = run_stacked(seeds, cfg) if not args.no_stack and args.seeds > 1 else None
+    print_summary(runs)
+    print_ratios(runs, stacked, args.seeds)
     if args.check_seed >= 0:
-        worst, lr_differs = check_same_update(args.check_seed, cfg)
-        print(f"same-update check (seed {args.check_seed}, {cfg.updates} teacher-forced updates on our rollouts): "
-              f"worst relative parameter difference {worst:.1e}, updates with a different lr {lr_differs}/{cfg.updates} "
-              f"({'same semantics' if worst < 1e-3 and not lr_differs else 'DIFFERENT'})")
+        print_update_check(args.check_seed, cfg)
     print(f"load(1m) at end: {os.getloadavg()[0]:.2f}")
 
 
