@@ -35,6 +35,14 @@ def describe_range(rng: tuple) -> str:
     return f"within {'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
 
 
+def in_range(value: float, rng: tuple) -> bool:
+    """Whether ``value`` lies in a :func:`within` range ``(low, high, low_open,
+    high_open)``; NaN never does. in_range(1.0, (0, 1, False, True)) -> False."""
+    low, high, low_open, high_open = rng
+    return value == value and (low is None or (value > low if low_open else value >= low)) \
+        and (high is None or (value < high if high_open else value <= high))
+
+
 def check_ranges(obj, prefix: str = "") -> None:
     """Raise ValueError('key: value; allowed: RANGE') for the first field of
     ``obj`` (a dataclass, nested ones included) outside its :func:`within` range."""
@@ -46,10 +54,7 @@ def check_ranges(obj, prefix: str = "") -> None:
         rng = f.metadata.get("range")
         if rng is None or isinstance(value, bool) or not isinstance(value, (int, float)):
             continue
-        low, high, low_open, high_open = rng
-        ok = value == value and (low is None or (value > low if low_open else value >= low)) \
-            and (high is None or (value < high if high_open else value <= high))
-        if not ok:
+        if not in_range(value, rng):
             raise ValueError(f"{prefix}{f.name}: {value!r}; allowed: {describe_range(rng)}")
 
 
@@ -215,8 +220,11 @@ class RunSpec:
     ``runners.tracking.NETS`` for tracking."""
     topology: list[int] = field(default_factory=lambda: [64])
     """Hidden widths, e.g. [256, 128, 64]."""
-    seeds: list[int] = field(default_factory=lambda: [0])
-    """One member per seed, stacked in one process."""
+    member_seeds: list[int] = field(default_factory=lambda: [0])
+    """The seed of each stacked member, in member order (member m trains with
+    ``member_seeds[m]``). Not ``seeds``: that is the sweep's count of seeds per
+    cell (``seeds=20``); a dict written before the rename (a ledger's job
+    spec, a checkpoint) says ``seeds`` and :meth:`from_dict` still reads it."""
     device: str = "cpu"
     """torch device for networks and (torch) environments."""
     threads: int = 0
@@ -233,11 +241,23 @@ class RunSpec:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "RunSpec":
-        """Build a spec from a plain (possibly nested) dict; unknown keys raise."""
+        """Build a spec from a plain (possibly nested) dict; unknown keys raise.
+        ``seeds``, the old name of ``member_seeds``, is read as it (KeyError if
+        both are given)."""
+        if LEGACY_SEEDS_KEY in d:
+            if "member_seeds" in d:
+                raise KeyError(f"both 'member_seeds' and '{LEGACY_SEEDS_KEY}' (its old name) given; "
+                               "allowed: one of them")
+            d = {("member_seeds" if k == LEGACY_SEEDS_KEY else k): v for k, v in d.items()}
         return dataclass_from_dict(cls, d)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+
+LEGACY_SEEDS_KEY = "seeds"
+"""What job specs, ledgers and checkpoints written before ``RunSpec.member_seeds``
+call it; :meth:`RunSpec.from_dict` accepts it."""
 
 
 def dataclass_from_dict(cls, d: dict[str, Any], prefix: str = ""):

@@ -81,7 +81,7 @@ def test_job_ids_are_stable_and_run_ids_ignore_grouping():
 def test_grids_dispatch_in_seed_rounds_longest_first_within_a_round():
     cfg = load(["+experiment=cartpole_grid"])
     jobs = expand(cfg)
-    rounds = [j.seeds[0] for j in jobs]
+    rounds = [j.member_seeds[0] for j in jobs]
     assert rounds == sorted(rounds) and rounds[:60] == [0] * 60 and rounds[-60:] == [19] * 60
     first = jobs[:60]
     assert [j.cost for j in first] == sorted((j.cost for j in first), reverse=True)
@@ -89,9 +89,9 @@ def test_grids_dispatch_in_seed_rounds_longest_first_within_a_round():
     # A resumed grid finishes the round it was in before starting the next.
     done = {r.run_id for j in jobs[:90] for r in j.runs}
     rest = expand(cfg, done)
-    assert [j.seeds[0] for j in rest[:30]] == [1] * 30 and rest[30].seeds == [2]
+    assert [j.member_seeds[0] for j in rest[:30]] == [1] * 30 and rest[30].member_seeds == [2]
     longest = expand(load(["+experiment=cartpole_grid", "grid.order=longest"]))
-    assert [j.seeds[0] for j in longest[:20]] == list(range(20))  # one cell's seeds, then the next cell
+    assert [j.member_seeds[0] for j in longest[:20]] == list(range(20))  # one cell's seeds, then the next cell
     assert sorted(j.job_id for j in longest) == sorted(j.job_id for j in jobs)
 
 
@@ -277,7 +277,7 @@ def test_an_arm_is_a_net_with_settings_of_its_own_in_ids_spec_and_identity():
     assert jobs and all(".snn_slow." in j.job_id for j in jobs)
     spec = jobs[0].spec
     assert spec["net"] == "snn" and spec["ppo"]["learning_rate"] == 1e-5 and spec["snn"]["ticks"] == 2
-    base = job_spec(cfg, "snn", jobs[0].topology, jobs[0].seeds)
+    base = job_spec(cfg, "snn", jobs[0].topology, jobs[0].member_seeds)
     assert {k: v for k, v in spec["ppo"].items() if k != "learning_rate"} == \
         {k: v for k, v in base["ppo"].items() if k != "learning_rate"}
     assert base["ppo"]["learning_rate"] == plain.ppo.learning_rate  # the plain net is untouched
