@@ -241,8 +241,10 @@ def test_antv4_popsan_experiments_compose():
     assert quick.popsan == full.popsan and quick.snn == full.snn
     q_authors = arm_config(quick, "popsan_authors")
     assert q_authors.ppo.updates == 8 and q_authors.popsan == authors.popsan
-    assert {k: v for k, v in vars(q_authors.ppo).items() if k not in budget} == \
-        {k: v for k, v in vars(authors.ppo).items() if k not in budget}
+    arm_budget = (*budget, "checkpoint_interval")  # the rule must fall inside the 8 updates
+    assert q_authors.ppo.checkpoint_interval <= q_authors.ppo.rollouts * q_authors.ppo.updates
+    assert {k: v for k, v in vars(q_authors.ppo).items() if k not in arm_budget} == \
+        {k: v for k, v in vars(authors.ppo).items() if k not in arm_budget}
 
 
 def test_tiny_antv4_popsan_sweep_end_to_end(tmp_path):
