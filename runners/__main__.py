@@ -65,8 +65,10 @@ def _fail(message: str):
     raise SystemExit(2)
 
 
-def _int(opts: dict[str, str], key: str) -> int:
-    """opts[key] as an int, or the one-line error naming the key."""
+def _int(opts: dict[str, str], key: str, default: int | None) -> int | None:
+    """opts[key] as an int (``default`` when absent), or the one-line error naming the key."""
+    if key not in opts:
+        return default
     try:
         return int(opts[key])
     except ValueError:
@@ -86,8 +88,7 @@ def evaluate(argv: list[str]) -> int:
         if "envs" in opts:
             _fail("envs: not with video (a clip shows one seed's first evaluation episode)")
 
-        seed = _int(opts, "seed") if "seed" in opts else None
-        frames = _int(opts, "frames") if "frames" in opts else 40
+        seed, frames = _int(opts, "seed", None), _int(opts, "frames", 40)
         try:
             shown = render_checkpoint(opts["checkpoint"], opts["video"], opts.get("which"), seed, frames)
         except (OSError, ValueError, KeyError, RuntimeError) as e:
@@ -97,8 +98,7 @@ def evaluate(argv: list[str]) -> int:
     from .rl import evaluate_checkpoint
 
     try:
-        returns = evaluate_checkpoint(opts["checkpoint"], opts.get("which", "final"),
-                                      _int(opts, "envs") if "envs" in opts else 0)
+        returns = evaluate_checkpoint(opts["checkpoint"], opts.get("which", "final"), _int(opts, "envs", 0))
     except (OSError, ValueError, KeyError) as e:
         _fail(str(e))
     print(json.dumps({"checkpoint": opts["checkpoint"], "which": opts.get("which", "final"),

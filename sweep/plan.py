@@ -223,10 +223,11 @@ def settings_diff(old: dict, new: dict, prefix: str = "", defaults: dict | None 
     for key in sorted(set(old) | set(new)):
         a, b = old.get(key, "<absent>"), new.get(key, "<absent>")
         if isinstance(a, dict) and isinstance(b, dict):
-            d = settings_diff(a, b, f"{prefix}{key}.", defaults.get(key, {}) if isinstance(defaults, dict) else {})
+            inner = defaults.get(key)
+            d = settings_diff(a, b, f"{prefix}{key}.", inner if isinstance(inner, dict) else {})
             if d:
                 return d
-        elif a == "<absent>" and isinstance(defaults, dict) and key in defaults and b == defaults[key]:
+        elif a == "<absent>" and key in defaults and b == defaults[key]:
             continue
         elif a != b:
             return f"{prefix}{key}: {json.dumps(a)} -> {json.dumps(b)}"
