@@ -355,25 +355,47 @@ def _arm(name: str, value: Any) -> ArmConfig:
     return ArmConfig(net=str(value["net"]), settings=dict(value.get("settings", {})))
 
 
-def arm_config(c: SweepConfig, name: str) -> SweepConfig:
-    """The sweep as arm ``name`` runs it: its settings merged over the sweep's
-    sections and ``grid.nets`` = [its net]. ConfigError for a setting that
-    does not exist or has the wrong type."""
+def with_settings(c: SweepConfig, settings: dict[str, Any], where: str,
+                  sections: tuple[str, ...] = AXIS_SECTIONS) -> SweepConfig:
+    """A copy of the sweep with ``settings`` ({section: {field: value}}) merged
+    over its sections and typed as a composed config is: the one way an arm's
+    settings and an axis combination derive a config. ConfigError prefixed
+    ``where`` for a section outside ``sections``, a field the section does not
+    have, or a value of the wrong type."""
     import copy
 
-    arm = c.arms[name]
     v = copy.deepcopy(c)
-    v.arms, v.grid.nets = {}, [arm.net]
-    for section, values in arm.settings.items():
-        read = task_sections(c.task.name)
-        if section not in read or not isinstance(values, dict):
-            raise ConfigError(f"arms.{name}.settings.{section}: allowed: the sections task {c.task.name}'s "
-                              f"trainer reads ({', '.join(read)}), each a mapping of its fields")
+    for section, values in settings.items():
+        if section not in sections or not isinstance(values, dict):
+            raise ConfigError(f"{where}.{section}: allowed: {', '.join(sections)} "
+                              "(the sections read here), each a mapping of its fields")
+        node = getattr(v, section)
+        for leaf in values:
+            if leaf not in {f.name for f in dataclasses.fields(node)}:
+                raise ConfigError(f"{where}.{section}.{leaf}: no such setting; allowed: a field of {section} "
+                                  f"(python -m sweep +experiment=NAME --cfg job --package {section})")
         try:
-            merged = OmegaConf.merge(OmegaConf.structured(getattr(v, section)), values)
-            setattr(v, section, OmegaConf.to_object(merged))
+            setattr(v, section, OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(node), values)))
         except Exception as e:
-            raise ConfigError(f"arms.{name}.settings.{section}: {_one_line(e)}") from e
+            raise ConfigError(f"{where}.{section}: {_one_line(e)}") from e
+    return v
+
+
+def axis_settings(variant) -> dict[str, dict[str, Any]]:
+    """(("ppo.envs", 8), ("snn.ticks", 2)) -> {"ppo": {"envs": 8}, "snn": {"ticks": 2}}."""
+    out: dict[str, dict[str, Any]] = {}
+    for key, value in variant:
+        section, _, leaf = key.partition(".")
+        out.setdefault(section, {})[leaf] = value
+    return out
+
+
+def arm_config(c: SweepConfig, name: str) -> SweepConfig:
+    """The sweep as arm ``name`` runs it: its settings merged over the sections
+    its task's trainer reads, and ``grid.nets`` = [its net]."""
+    arm = c.arms[name]
+    v = with_settings(c, arm.settings, f"arms.{name}.settings", task_sections(c.task.name))
+    v.arms, v.grid.nets = {}, [arm.net]
     return v
 
 
@@ -467,28 +489,18 @@ def _validate_executor(ex: ExecutorConfig) -> None:
 
 
 def _validate_variants(c: SweepConfig) -> None:
-    """Every combination of the axes' values is itself a valid config (ranges and
-    the constraints between fields, e.g. ppo.bptt dividing ppo.rollouts)."""
-    import copy
+    """Every combination of the axes' values is itself a valid config (types,
+    ranges and the constraints between fields, e.g. ppo.bptt dividing ppo.rollouts)."""
     import itertools
 
     keys = sorted(c.axes)
+    base = dataclasses.replace(c, axes={})
     for values in itertools.product(*(c.axes[k] for k in keys)):
-        v = copy.deepcopy(c)
-        v.axes = {}
-        for key, value in zip(keys, values):
-            *path, leaf = key.split(".")
-            node = v
-            for part in path:
-                node = getattr(node, part)
-            if not hasattr(node, leaf):
-                raise ConfigError(f"axes: '{key}' is no setting; allowed: a field under "
-                                  f"{', '.join(s + '.' for s in AXIS_SECTIONS)}")
-            setattr(node, leaf, value)
+        variant = tuple(zip(keys, values))
         try:
-            validate(v)
+            validate(with_settings(base, axis_settings(variant), "axes"))
         except ConfigError as e:
-            combo = ", ".join(f"{k}={x}" for k, x in zip(keys, values))
+            combo = ", ".join(f"{k}={x}" for k, x in variant)
             raise ConfigError(f"{e} (in the axis combination {combo})") from e
 
 

@@ -15,7 +15,7 @@ import json
 from dataclasses import dataclass
 from typing import Any
 
-from sweep.config import SweepConfig, arm_config
+from sweep.config import SweepConfig, arm_config, axis_settings, with_settings
 
 
 @dataclass(frozen=True)
@@ -136,6 +136,7 @@ def expand(cfg: SweepConfig, finished: set[str] = frozenset()) -> list[Job]:
     jobs = []
     for variant in variants(cfg):
         for net in cfg.grid.nets:
+            cell_cfg, trained = job_config(cfg, net, variant)
             for topo in cfg.grid.topologies:
                 topo = tuple(int(w) for w in topo)
                 todo = [s for s in range(cfg.seeds)
@@ -143,7 +144,7 @@ def expand(cfg: SweepConfig, finished: set[str] = frozenset()) -> list[Job]:
                 for i in range(0, len(todo), k):
                     seeds = todo[i:i + k]
                     jobs.append(Job(cfg.task.name, net, topo, seeds,
-                                    job_spec(cfg, net, topo, seeds, variant), variant))
+                                    _spec(cell_cfg, trained, topo, seeds), variant))
     if cfg.grid.order == "rounds":
         order = sorted(range(len(jobs)), key=lambda i: (min(jobs[i].member_seeds) // k, -jobs[i].cost, i))
     else:
@@ -151,13 +152,26 @@ def expand(cfg: SweepConfig, finished: set[str] = frozenset()) -> list[Job]:
     return [jobs[i] for i in order]
 
 
-def job_spec(cfg: SweepConfig, net: str, topology, seeds: list[int], variant=()) -> dict[str, Any]:
-    """The RunSpec dict of one job, with its arm's settings (``net`` an arm:
-    the arm's net and sections) and its variant's axis values set; device and
-    threads are filled in at dispatch."""
+def job_config(cfg: SweepConfig, net: str, variant=()) -> tuple[SweepConfig, str]:
+    """The sweep as the jobs of one grid entry and variant run it, and the net
+    they train: an arm (``net`` one of ``cfg.arms``) brings its settings and
+    its net, a variant its axis values."""
     if net in cfg.arms:
         cfg, net = arm_config(cfg, net), cfg.arms[net].net
-    spec = {
+    if variant:
+        cfg = with_settings(cfg, axis_settings(variant), "axes")
+    return cfg, net
+
+
+def job_spec(cfg: SweepConfig, net: str, topology, seeds: list[int], variant=()) -> dict[str, Any]:
+    """The RunSpec dict of one job of grid entry ``net`` (a net or an arm) with
+    its variant's axis values set; device and threads are filled in at dispatch."""
+    return _spec(*job_config(cfg, net, variant), topology, seeds)
+
+
+def _spec(cfg: SweepConfig, net: str, topology, seeds: list[int]) -> dict[str, Any]:
+    """The RunSpec dict of ``cfg`` as it stands, training ``net``."""
+    return {
         "task": cfg.task.name,
         "net": net,
         "topology": [int(w) for w in topology],
@@ -170,9 +184,6 @@ def job_spec(cfg: SweepConfig, net: str, topology, seeds: list[int], variant=())
         "task_options": dict(cfg.task.options),
         "checkpoint": "",
     }
-    for key, value in variant:
-        _set_dotted(spec, key, value)
-    return spec
 
 
 def _set_dotted(tree: dict[str, Any], key: str, value: Any) -> None:
