@@ -91,7 +91,9 @@ class PPOConfig:
     critic_learning_rate: float = within(0, default=0.0)
     """The critic's learning rate where the net has a critic of its own
     (popsan); 0 = ``learning_rate`` (one rate for all parameters, skrl). It
-    keeps its ratio to ``learning_rate`` under the KL-adaptive schedule."""
+    keeps its ratio to ``learning_rate`` under the KL-adaptive schedule, whose
+    clamps ``lr_min``/``lr_max`` bound ``learning_rate``: the critic's rate is
+    the clamped rate times that ratio, so it may sit outside them."""
     kl_target: float = within(0, default=0.008)
     """KL-adaptive LR target: lr/1.5 above 2x, lr*1.5 below 1/2x; 0 disables."""
     lr_min: float = within(0, low_open=True, default=1e-6)
