@@ -370,8 +370,9 @@ def with_settings(c: SweepConfig, settings: dict[str, Any], where: str,
             raise ConfigError(f"{where}.{section}: allowed: {', '.join(sections)} "
                               "(the sections read here), each a mapping of its fields")
         node = getattr(v, section)
+        fields = {f.name for f in dataclasses.fields(node)}
         for leaf in values:
-            if leaf not in {f.name for f in dataclasses.fields(node)}:
+            if leaf not in fields:
                 raise ConfigError(f"{where}.{section}.{leaf}: no such setting; allowed: a field of {section} "
                                   f"(python -m sweep +experiment=NAME --cfg job --package {section})")
         try:
