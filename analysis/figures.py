@@ -89,14 +89,20 @@ default locator labels nothing at all (no power of ten in view)."""
 
 def _log_ticks(axis) -> None:
     """Major ticks of a log ``axis`` that label a span of less than two decades
-    with plain numbers (0.5, 1, 2..., 2,000), and no minor labels (matplotlib
+    with plain numbers (0.5, 1, 2..., 2,000; over a fraction of a decade a few
+    round numbers, 175,000, 200,000, 225,000), and no minor labels (matplotlib
     labels minor ticks as 6x10^1, 7x10^1... where it finds too few majors)."""
     low, high = sorted(axis.get_view_interval())
     if low > 0 and np.isfinite(high / low):
         decades = np.log10(high / low)
         subs = next((v for k, v in LOG_TICK_SUBS.items() if decades < k), None)
         if subs is not None:
-            axis.set_major_locator(LogLocator(base=10.0, subs=subs))
+            exponents = range(int(np.floor(np.log10(low))), int(np.ceil(np.log10(high))) + 1)
+            in_view = sum(low <= s * 10.0 ** e <= high for e in exponents for s in subs)
+            # Under two of these in view (a fraction of a decade), LogLocator falls back
+            # to a linear tick every tenth of a power of ten: seven labels in a row.
+            axis.set_major_locator(LogLocator(base=10.0, subs=subs) if in_view >= 2
+                                   else MaxNLocator(nbins=4, steps=[1, 2, 2.5, 5, 10]))
             axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}" if v >= 1000 else f"{v:g}"))
     axis.set_minor_formatter(NullFormatter())
 

@@ -262,6 +262,20 @@ def test_parameter_axis_under_a_decade_has_no_crowded_minor_labels(tmp_path):
         assert len(shown) >= 2 and all(s.replace(",", "").isdigit() for s in shown), shown
 
 
+def test_parameter_axis_over_a_fraction_of_a_decade_has_few_readable_labels(tmp_path):
+    """PopSAN's [256] and [256, 256] (164 k and 230 k parameters) span 0.15 of a
+    decade: matplotlib's log locator then falls back to a linear one every
+    10,000, and the labels ran into each other."""
+    rows = synthetic_grid("cartpole", topologies=([200, 200], [240, 240]), updates=2)
+    fig = figures.score_vs_params(load(write_ledger(tmp_path, rows)).runs, "cartpole")
+    assert _layout_problems(fig) == []
+    for ax in fig.axes:
+        low, high = ax.get_xlim()
+        assert high / low < 10 ** 0.3
+        shown = [t.get_text() for t in ax.get_xticklabels() if t.get_text() and low <= t.get_position()[0] <= high]
+        assert 2 <= len(shown) <= 5 and all(s.replace(",", "").isdigit() for s in shown), shown
+
+
 def test_many_architectures_stack_the_panels(tmp_path):
     """Fig. 4 with the paper's 31 architectures side by side was 19 in wide, its
     labels unreadable at a page's width: beyond STACK_ABOVE positions, one panel per row."""
