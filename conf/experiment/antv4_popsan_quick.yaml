@@ -1,9 +1,8 @@
 # @package _global_
-# The Fig. 8 comparison reduced to run on this 2-core CPU in about 15 minutes
-# when the machine is otherwise idle (sized from per-update timings; measured
-# 2026-12-13: 54 min with the load average at 8-14 from other jobs, i.e. about
-# 0.3 of a core per worker; per run then: SNN 130-280 s, PopSAN 350-560 s,
-# PopSAN ~2.5x SNN at the same topology): fewer seeds, envs, updates and
+# The Fig. 8 comparison reduced to run on this 2-core CPU in about an hour
+# when the machine is otherwise idle (measured 2026-12-17, 2 workers: 27 of its
+# 30 runs in 53 min; per run SNN 27-71 s, PopSAN 59-129 s, PopSAN under its
+# authors' recipe 265-740 s, which has 8x the gradient steps): fewer seeds, envs, updates and
 # evaluation envs than antv4_popsan, and only PopSAN's own 256 width (512
 # costs several times more per PopSAN update here). Everything else, PPO
 # included, is antv4_popsan's.
