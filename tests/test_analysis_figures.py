@@ -183,6 +183,14 @@ def _drawn(fig: Figure):
     return canvas.get_renderer()
 
 
+def _labels_in_view(ax, axis: str) -> list[tuple[float, str]]:
+    """(position, text) of the non-empty major tick labels inside the axis's limits."""
+    i, labels = (0, ax.get_xticklabels()) if axis == "x" else (1, ax.get_yticklabels())
+    low, high = ax.get_xlim() if axis == "x" else ax.get_ylim()
+    return [(t.get_position()[i], t.get_text()) for t in labels
+            if t.get_text() and low <= t.get_position()[i] <= high]
+
+
 def _texts_overlap(boxes) -> bool:
     return any(a.overlaps(b) for i, a in enumerate(boxes) for b in boxes[i + 1:])
 
@@ -238,8 +246,7 @@ def test_log_loss_axis_under_a_decade_is_labelled(sweep):
     ax = fig.axes[0]
     low, high = ax.get_ylim()
     assert high / low < 10
-    shown = [(t.get_position()[1], t.get_text()) for t in ax.get_yticklabels() if t.get_text()]
-    shown = [(y, text) for y, text in shown if low <= y <= high]
+    shown = _labels_in_view(ax, "y")
     assert len(shown) >= 2 and all(float(text) == pytest.approx(y) for y, text in shown)
     assert not any(t.get_text() for t in ax.yaxis.get_minorticklabels())
 
@@ -257,8 +264,7 @@ def test_parameter_axis_under_a_decade_has_no_crowded_minor_labels(tmp_path):
     _drawn(fig)
     for ax in fig.axes:
         assert not any(t.get_text() for t in ax.xaxis.get_minorticklabels())
-        low, high = ax.get_xlim()
-        shown = [t.get_text() for t in ax.get_xticklabels() if t.get_text() and low <= t.get_position()[0] <= high]
+        shown = [text for _, text in _labels_in_view(ax, "x")]
         assert len(shown) >= 2 and all(s.replace(",", "").isdigit() for s in shown), shown
 
 
@@ -272,7 +278,7 @@ def test_parameter_axis_over_a_fraction_of_a_decade_has_few_readable_labels(tmp_
     for ax in fig.axes:
         low, high = ax.get_xlim()
         assert high / low < 10 ** 0.3
-        shown = [t.get_text() for t in ax.get_xticklabels() if t.get_text() and low <= t.get_position()[0] <= high]
+        shown = [text for _, text in _labels_in_view(ax, "x")]
         assert 2 <= len(shown) <= 5 and all(s.replace(",", "").isdigit() for s in shown), shown
 
 
