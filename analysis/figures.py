@@ -27,7 +27,7 @@ LAYER_COLOURS = {1: "tab:green", 2: "tab:blue", 4: "tab:purple"}
 OTHER_COLOUR = "tab:gray"
 
 NET_TITLES = {"ann": "ANN", "snn": "SNN", "popsan": "PopSAN", "popsan_authors": "PopSAN (authors' PPO)",
-              "sg": "SG", "sg_wide": "SG at LSG's width", "lsg": "LSG", "lsg_fixed": "LSG, fixed width"}
+              "sg": "SG", "sg_wide": "SG at LSG's width", "lsg": "LSG", "lsg_fixed": "LSG at fixed width"}
 TASK_TITLES = {"cartpole": "Cartpole", "ant": "Ant", "ant_v4": "Ant-v4",
                "tracking": "Multimodal tracking"}
 
@@ -289,11 +289,15 @@ def curve_quartiles(curves: pd.DataFrame, metric: str) -> pd.DataFrame:
 
 
 def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
-                    nets: Sequence[str] | None = None, top: int = 3) -> Figure:
+                    nets: Sequence[str] | None = None, top: int = 3,
+                    zero_loss: float | None = None) -> Figure:
     """Training curves of the ``top`` best-median topologies of each net: per
     update (epoch for tracking) the median over seeds (line) and the Q1-Q3
     band (shaded), one panel per net. ``curves``: the curve table of
-    :func:`analysis.load.load`; ``runs``: the run table, used to rank."""
+    :func:`analysis.load.load`; ``runs``: the run table, used to rank.
+    Tracking's loss falls over two decades, so it is drawn on a log axis (the
+    arms' final losses, 0.04-0.16, are one flat line on a linear one), with the
+    reference line at ``zero_loss`` as in Fig. 7 when given."""
     metric = curve_metric(task)
     c = curves[(curves["task"] == task)] if not curves.empty else curves
     ok = scored(runs[runs["task"] == task])
@@ -327,6 +331,8 @@ def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
                 if cell["eval_return_best"].notna().any():
                     ax.plot([end], [cell["eval_return_best"].median()], "D", mfc="none", color=colour,
                             ms=7, clip_on=False)
+        if task == "tracking" and zero_loss is not None and np.isfinite(zero_loss):
+            ax.axhline(zero_loss, color="0.4", ls="--", lw=1, label=f"predict 0 ({zero_loss:.2f})")
         ax.set_title(f"{net_title(net)}: best {len(best)} by median")
         ax.set_xlabel("epoch" if task == "tracking" else "update")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
@@ -341,7 +347,12 @@ def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
         # below the panel: inside, it covers the curves wherever it goes
         ax.legend(handles, labels, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.17),
                   ncol=2, frameon=False)
-    axes[0].set_ylabel("training return: episodes finished in the update" if task != "tracking"
-                       else metric.replace("_", " "))
+    if task == "tracking":
+        axes[0].set_yscale("log")  # shared: every panel's
+        axes[0].set_ylabel("validation loss")
+        axes[0].autoscale_view()
+        _log_ticks(axes[0].yaxis)
+    else:
+        axes[0].set_ylabel("training return: episodes finished in the update")
     fig.suptitle(f"{task_title(task)}: learning curves, median and Q1-Q3 over seeds")
     return fig

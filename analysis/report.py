@@ -330,10 +330,10 @@ def _figures(b: _Builder, sec: _Section, curves: pd.DataFrame):
     b.figure(figures.score_vs_architecture(runs, task), f"{key}_score_vs_architecture",
              f"{title}: median (dot) and Q1-Q3 (bar) over seeds per architecture"
              f"{_ref(task, 'arch')}.")
+    zero = [m.get("zero_prediction_loss") for m in sec.ok["metrics"] if isinstance(m, dict)]
+    zero = next((float(z) for z in zero if isinstance(z, (int, float))), None)
     if task == "tracking":
         b.para(TRACKING_NOTE)
-        zero = [m.get("zero_prediction_loss") for m in sec.ok["metrics"] if isinstance(m, dict)]
-        zero = next((float(z) for z in zero if isinstance(z, (int, float))), None)
         b.figure(figures.tracking_loss_vs_params(runs, task, sec.nets, zero),
                  f"{key}_loss_vs_params",
                  f"{title}: validation loss against parameters, one panel per arm"
@@ -345,7 +345,7 @@ def _figures(b: _Builder, sec: _Section, curves: pd.DataFrame):
     if _has_popsan(sec):
         _popsan_figure(b, sec)
     if sec.evaluation == "final":
-        b.figure(figures.learning_curves(curves, runs, task), f"{key}_learning_curves",
+        b.figure(figures.learning_curves(curves, runs, task, zero_loss=zero), f"{key}_learning_curves",
                  f"{title}: learning curves of the best 3 topologies per net, "
                  "median and Q1-Q3 over seeds.")
 

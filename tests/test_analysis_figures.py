@@ -153,8 +153,22 @@ def test_learning_curves(sweep):
             np.testing.assert_allclose(line.get_ydata(), per_step[:, 1])
             ys = band.get_paths()[0].vertices[:, 1]
             np.testing.assert_allclose([ys.min(), ys.max()], [per_step[:, 0].min(), per_step[:, 2].max()])
-    tracking = figures.learning_curves(sweep.curves, sweep.runs, "tracking")
-    assert tracking.axes[0].get_ylabel() == "val loss"
+
+
+def test_tracking_learning_curves_on_a_log_loss_axis(sweep):
+    """The loss falls over two decades: on a linear axis every arm's final
+    loss (0.04-0.16 in tracking_arms) was one flat line at the bottom."""
+    fig = figures.learning_curves(sweep.curves, sweep.runs, "tracking", zero_loss=3.7)
+    panels = [ax for ax in fig.axes if ax.has_data()]
+    assert len(panels) == 2 and all(ax.get_yscale() == "log" for ax in panels)
+    assert panels[0].get_ylabel() == "validation loss"
+    for ax in panels:
+        refs = [ln for ln in ax.get_lines() if list(ln.get_ydata()) == [3.7, 3.7]]
+        assert len(refs) == 1 and "predict 0" in refs[0].get_label()
+        low, high = ax.get_ylim()
+        curves = [ln for ln in ax.get_lines() if ln not in refs]
+        assert curves and all(low <= min(ln.get_ydata()) and max(ln.get_ydata()) <= high for ln in curves)
+    assert _layout_problems(fig) == []
 
 
 def test_figures_without_data_do_not_fail(sweep):
