@@ -110,6 +110,35 @@ def _log_ticks(axis) -> None:
 STACK_ABOVE = 30
 """Architecture positions (summed over panels) beyond which Fig. 4's panels are stacked."""
 
+PANELS_PER_ROW = 3
+"""Wide panels (a parameter axis, learning curves) side by side at most; more
+wrap into rows: four 5.5 in panels in a row shrink every label to half its
+size at a page's width."""
+
+PANEL_TITLE_WIDTH = 2.2
+"""Inches a categorical panel takes at least, so that titles such as "LSG at
+fixed width" over two architectures do not run into the next panel's."""
+
+
+def _panel_grid(fig: Figure, n: int, panel_size: tuple[float, float]) -> list:
+    """``n`` panels sharing y, at most :data:`PANELS_PER_ROW` per row, in rows
+    of equal length (4 -> 2 x 2, 5 -> 3 + 2); ``fig`` is sized to fit them.
+    Returns the axes in reading order, unused grid cells removed."""
+    rows = -(-n // PANELS_PER_ROW)
+    cols = -(-n // rows)
+    fig.set_size_inches(panel_size[0] * cols, panel_size[1] * rows)
+    grid = fig.subplots(rows, cols, sharey=True, squeeze=False).ravel()
+    for ax in grid[n:]:
+        fig.delaxes(ax)
+    return list(grid[:n])
+
+
+def _label_rows(axes, label: str) -> None:
+    """The y label on the first panel of each row (the panels share y)."""
+    for ax in axes:
+        if ax.get_subplotspec().is_first_col():
+            ax.set_ylabel(label)
+
 
 def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
                 x: str, title: str) -> Figure:
@@ -127,10 +156,13 @@ def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
     if stacked:
         fig = Figure(figsize=(max(6.0, 0.3 * len(order)), 3.4 * len(nets)), layout="constrained")
         axes = fig.subplots(len(nets), 1, sharey=True, squeeze=False)[:, 0]
-    else:
-        fig = Figure(figsize=(max(6.0, 0.3 * len(order) * len(nets)) if x == "arch" else 5.5 * len(nets),
-                              4.2), layout="constrained")
+    elif x == "arch":
+        fig = Figure(figsize=(max(6.0, len(nets) * max(0.3 * len(order), PANEL_TITLE_WIDTH)), 4.2),
+                     layout="constrained")
         axes = fig.subplots(1, len(nets), sharey=True, squeeze=False)[0]
+    else:
+        fig = Figure(layout="constrained")
+        axes = _panel_grid(fig, len(nets), (5.5, 4.2))
     for ax, net in zip(axes, nets):
         g = ok[ok["net"] == net]
         cells = []
@@ -159,7 +191,7 @@ def _net_panels(task_runs: pd.DataFrame, task: str, nets: Sequence[str] | None,
     if stacked:
         fig.supylabel(score_label(task))
     else:
-        axes[0].set_ylabel(score_label(task))
+        _label_rows(axes, score_label(task))
     fig.supxlabel("architecture [neurons per layer] * layers" if x == "arch"
                   else "parameters (weights and biases)")
     fig.suptitle(f"{task_title(task)}: {title}")
@@ -306,8 +338,8 @@ def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
     nets = [n for n in (nets or nets_in(ok)) if (ok["net"] == n).any() and (c["net"] == n).any()]
     if not nets:
         return _empty(Figure(figsize=(6, 3)), f"{task_title(task)}: no curves of scored runs")
-    fig = Figure(figsize=(5.0 * len(nets), 4.6), layout="constrained")  # legends below the panels
-    axes = fig.subplots(1, len(nets), sharey=True, squeeze=False)[0]
+    fig = Figure(layout="constrained")
+    axes = _panel_grid(fig, len(nets), (5.0, 4.6))  # legends below the panels
     for ax, net in zip(axes, nets):
         med = ok[ok["net"] == net].groupby("arch")["score"].median()
         best = med.sort_values(ascending=not higher_is_better(task)).index[:top]
@@ -349,10 +381,10 @@ def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
                   ncol=2, frameon=False)
     if task == "tracking":
         axes[0].set_yscale("log")  # shared: every panel's
-        axes[0].set_ylabel("validation loss")
+        _label_rows(axes, "validation loss")
         axes[0].autoscale_view()
         _log_ticks(axes[0].yaxis)
     else:
-        axes[0].set_ylabel("training return: episodes finished in the update")
+        _label_rows(axes, "training return: episodes finished in the update")
     fig.suptitle(f"{task_title(task)}: learning curves, median and Q1-Q3 over seeds")
     return fig

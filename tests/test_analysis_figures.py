@@ -197,12 +197,18 @@ def _drawn(fig: Figure):
     return canvas.get_renderer()
 
 
-def _labels_in_view(ax, axis: str) -> list[tuple[float, str]]:
-    """(position, text) of the non-empty major tick labels inside the axis's limits."""
+def _tick_labels_in_view(ax, axis: str) -> list:
+    """The non-empty major tick labels that are drawn: those inside the axis's
+    limits (the locator also places ticks beyond them, which are not drawn)."""
     i, labels = (0, ax.get_xticklabels()) if axis == "x" else (1, ax.get_yticklabels())
-    low, high = ax.get_xlim() if axis == "x" else ax.get_ylim()
-    return [(t.get_position()[i], t.get_text()) for t in labels
-            if t.get_text() and low <= t.get_position()[i] <= high]
+    low, high = sorted(ax.get_xlim() if axis == "x" else ax.get_ylim())
+    return [t for t in labels if t.get_text() and low <= t.get_position()[i] <= high]
+
+
+def _labels_in_view(ax, axis: str) -> list[tuple[float, str]]:
+    """(position, text) of :func:`_tick_labels_in_view`."""
+    i = 0 if axis == "x" else 1
+    return [(t.get_position()[i], t.get_text()) for t in _tick_labels_in_view(ax, axis)]
 
 
 def _texts_overlap(boxes) -> bool:
@@ -210,18 +216,20 @@ def _texts_overlap(boxes) -> bool:
 
 
 def _layout_problems(fig: Figure) -> list[str]:
-    """What a reader would trip over: overlapping tick labels on an axis, a
+    """What a reader would trip over: overlapping panel titles or tick labels, a
     legend over a panel or over a tick label, axis label or figure label."""
     r = _drawn(fig)
     problems = []
     texts = [t for t in (fig._supxlabel, fig._supylabel, fig._suptitle) if t is not None]
     legends = list(fig.legends)
+    if _texts_overlap([ax.title.get_window_extent(r) for ax in fig.axes if ax.get_title()]):
+        problems.append("panel titles overlap")
     for ax in fig.axes:
-        for name, labels in (("x", ax.get_xticklabels()), ("y", ax.get_yticklabels())):
-            boxes = [t.get_window_extent(r) for t in labels if t.get_visible() and t.get_text()]
+        for name in ("x", "y"):
+            boxes = [t.get_window_extent(r) for t in _tick_labels_in_view(ax, name) if t.get_visible()]
             if _texts_overlap(boxes):
                 problems.append(f"{ax.get_title()}: {name} tick labels overlap")
-        texts += [t for t in ax.get_xticklabels() + ax.get_yticklabels() if t.get_text()]
+        texts += _tick_labels_in_view(ax, "x") + _tick_labels_in_view(ax, "y")
         texts += [ax.xaxis.label, ax.yaxis.label]
         if ax.get_legend() is not None:
             legends.append(ax.get_legend())
@@ -307,3 +315,22 @@ def test_many_architectures_stack_the_panels(tmp_path):
     assert ann.get_position().y0 > snn.get_position().y1  # ANN above SNN
     assert fig.get_figwidth() == max(6.0, 0.3 * len(topologies))  # side by side: twice that
     assert _layout_problems(fig) == []
+
+
+def test_four_tracking_arms_read_at_a_page_width(tmp_path):
+    """tracking_arms' four arms on two topologies: the architecture panels'
+    titles ran into each other, and four wide panels in a row (22 in) shrank
+    every label to half size in the report; they wrap into 2 x 2."""
+    arms = ("sg", "sg_wide", "lsg_fixed", "lsg")
+    s = load(write_ledger(tmp_path, synthetic_grid("tracking", nets=arms, topologies=([32], [32, 32]),
+                                                   updates=3)))
+    fig = figures.score_vs_architecture(s.runs, "tracking")
+    assert [ax.get_title() for ax in fig.axes] == [figures.net_title(n) for n in arms]
+    assert _layout_problems(fig) == []
+    for fig in (figures.tracking_loss_vs_params(s.runs, "tracking", arms, zero_loss=3.7),
+                figures.learning_curves(s.curves, s.runs, "tracking", zero_loss=3.7)):
+        assert [ax.get_title().split(":")[0] for ax in fig.axes] == [figures.net_title(n) for n in arms]
+        assert [ax.get_subplotspec().get_geometry()[:2] for ax in fig.axes] == [(2, 2)] * 4
+        assert [bool(ax.get_ylabel()) for ax in fig.axes] == [True, False, True, False]
+        assert fig.get_size_inches()[0] <= 11
+        assert _layout_problems(fig) == []
