@@ -107,6 +107,12 @@ def _log_ticks(axis) -> None:
     axis.set_minor_formatter(NullFormatter())
 
 
+def _zero_loss_line(ax, zero_loss: float | None) -> None:
+    """Tracking's reference, the loss of predicting 0, as a dashed line (none when unknown)."""
+    if zero_loss is not None and np.isfinite(zero_loss):
+        ax.axhline(zero_loss, color="0.4", ls="--", lw=1, label=f"predict 0 ({zero_loss:.2f})")
+
+
 STACK_ABOVE = 30
 """Architecture positions (summed over panels) beyond which Fig. 4's panels are stacked."""
 
@@ -229,8 +235,7 @@ def tracking_loss_vs_params(runs: pd.DataFrame, task: str = "tracking",
         if not ax.has_data():
             continue
         ax.set_yscale("log")
-        if zero_loss is not None and np.isfinite(zero_loss):
-            ax.axhline(zero_loss, color="0.4", ls="--", lw=1, label=f"predict 0 ({zero_loss:.2f})")
+        _zero_loss_line(ax, zero_loss)
         ax.relim()
         ax.autoscale_view()
         _log_ticks(ax.yaxis)  # the axes share y: the last one's limits hold for all
@@ -363,8 +368,8 @@ def learning_curves(curves: pd.DataFrame, runs: pd.DataFrame, task: str,
                 if cell["eval_return_best"].notna().any():
                     ax.plot([end], [cell["eval_return_best"].median()], "D", mfc="none", color=colour,
                             ms=7, clip_on=False)
-        if task == "tracking" and zero_loss is not None and np.isfinite(zero_loss):
-            ax.axhline(zero_loss, color="0.4", ls="--", lw=1, label=f"predict 0 ({zero_loss:.2f})")
+        if task == "tracking":
+            _zero_loss_line(ax, zero_loss)
         ax.set_title(f"{net_title(net)}: best {len(best)} by median")
         ax.set_xlabel("epoch" if task == "tracking" else "update")
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
