@@ -255,7 +255,8 @@ def test_tiny_antv4_popsan_sweep_end_to_end(tmp_path):
            "arms.popsan_authors.settings.ppo.rollouts=20", "arms.popsan_authors.settings.ppo.updates=2",
            "arms.popsan_authors.settings.ppo.mini_batches=4", "arms.popsan_authors.settings.ppo.learning_epochs=2",
            "arms.popsan_authors.settings.ppo.checkpoint_interval=20",
-           "arms.popsan_authors.settings.ppo.eval_envs=2",  # the arm pins its own (4096): 4 of the test's 4.5 min went on evaluating
+           # the arm pins its own eval_envs (4096): 4 of the test's 4.5 min went on evaluating
+           "arms.popsan_authors.settings.ppo.eval_envs=2",
            "+task.options.max_episode_steps=50", "+task.options.nthread=1",
            "executor.workers=1", "executor.threads_per_worker=1", "progress=false",
            f"results_dir={tmp_path}/s"]
