@@ -1,7 +1,13 @@
 """Everything one training job needs: networks, PPO, batched tasks.
 
 Knows nothing of Hydra, the sweep or the analysis; takes a plain spec.
+Importing it pins the numerical code paths first (runners/numerics.py), before
+anything below imports torch.
 """
+from .numerics import pin
+
+pin()
+
 from .record import RECORD_FIELDS, RunRecord
 from .run import run_group
 from .spec import PopSANConfig, PPOConfig, RunSpec, SNNConfig

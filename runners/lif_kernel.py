@@ -23,6 +23,7 @@ import warnings
 
 import torch
 
+from .numerics import pin_compiler
 from .surrogates import SURROGATES
 
 
@@ -71,6 +72,7 @@ def _compiled(name: str):
     dynamo = torch._dynamo.config
     dynamo.recompile_limit = max(dynamo.recompile_limit, COMPILED_VARIANTS)
     dynamo.accumulated_recompile_limit = max(dynamo.accumulated_recompile_limit, 4 * COMPILED_VARIANTS)
+    pin_compiler()
     return torch.compile(fn, dynamic=True, fullgraph=True)
 
 

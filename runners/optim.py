@@ -28,6 +28,20 @@ class MemberAdam:
         self.m = [torch.zeros_like(p) for p in self.params]
         self.v = [torch.zeros_like(p) for p in self.params]
 
+    def state_dict(self) -> dict:
+        """The optimizer's whole state: step count, moments and per-member learning rates."""
+        return {"t": self.t, "m": [x.clone() for x in self.m], "v": [x.clone() for x in self.v],
+                "lr": self.lr.clone()}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Inverse of :meth:`state_dict` (tensors copied into this optimizer's)."""
+        if len(state["m"]) != len(self.m):
+            raise ValueError(f"optimizer state for {len(state['m'])} parameters, this one has {len(self.m)}")
+        self.t = int(state["t"])
+        for mine, saved in zip(self.m + self.v, state["m"] + state["v"]):
+            mine.copy_(saved)
+        self.lr = state["lr"].to(self.lr.device).clone()
+
     def zero_grad(self) -> None:
         for p in self.params:
             p.grad = None

@@ -23,7 +23,9 @@ import numpy as np
 import torch
 
 from .networks import MemberModel
+from .numerics import pin_compiler
 from .optim import MemberAdam, kl_adaptive
+from .resume import CheckpointError, MidRunCheckpoints, generator_states, set_generator_states
 from .scaler import RunningScaler
 from .spec import VALUE_SCALER_UPDATES, PPOConfig
 
@@ -214,6 +216,24 @@ class BestCheckpoint:
         if improved.any():
             self._keep(snapshot(), torch.from_numpy(improved))
 
+    def state_dict(self) -> dict:
+        """The rule's whole state, for a mid-run checkpoint (runners/resume.py)."""
+        return {"recent": [list(r) for r in self.recent], "series": [list(x) for x in self.series],
+                "score": torch.from_numpy(self.score.copy()), "update": list(self.update),
+                "state": self.state, "timestep": self.timestep}
+
+    def load_state_dict(self, state: dict) -> None:
+        if len(state["recent"]) != len(self.recent):
+            raise ValueError(f"best-checkpoint state for {len(state['recent'])} members, this job has {len(self.recent)}")
+        for mine, saved in zip(self.recent, state["recent"]):
+            mine.clear()
+            mine.extend(saved)
+        self.series = [list(x) for x in state["series"]]
+        self.score = state["score"].numpy().copy()
+        self.update = list(state["update"])
+        self.state = state["state"]
+        self.timestep = int(state["timestep"])
+
     def _keep(self, current: dict[str, dict[str, torch.Tensor]], rows: torch.Tensor) -> None:
         if self.state is None:
             self.state = {part: {key: v.detach().clone() for key, v in sd.items()} for part, sd in current.items()}
@@ -253,6 +273,7 @@ class PPO:
             dynamo = torch._dynamo.config
             dynamo.recompile_limit = max(dynamo.recompile_limit, COMPILED_SHAPES)
             dynamo.accumulated_recompile_limit = max(dynamo.accumulated_recompile_limit, COMPILED_SHAPES)
+            pin_compiler()
             self.loss = torch.compile(self._loss, dynamic=False)
 
     def state_dicts(self) -> dict[str, dict[str, torch.Tensor]]:
@@ -265,6 +286,23 @@ class PPO:
         self.model.load_state_dict(state["model"])
         self.obs_scaler.load_state_dict(state["obs_scaler"])
         self.value_scaler.load_state_dict(state["value_scaler"])
+
+    def training_state(self) -> dict:
+        """Everything training changes: weights, scalers, optimizer (moments,
+        step count, learning rates), which members are still active and why
+        not, and the action-noise and shuffle streams."""
+        return {**{part: {k: v.detach().clone() for k, v in sd.items()} for part, sd in self.state_dicts().items()},
+                "opt": self.opt.state_dict(), "active": self.active.clone(), "reasons": list(self.reasons),
+                "gens": generator_states(self.gens), "shuffle_gens": generator_states(self.shuffle_gens)}
+
+    def load_training_state(self, state: dict) -> None:
+        """Inverse of :meth:`training_state`."""
+        self.load_state_dicts(state)
+        self.opt.load_state_dict(state["opt"])
+        self.active = state["active"].to(self.active.device).clone()
+        self.reasons = list(state["reasons"])
+        set_generator_states(self.gens, state["gens"])
+        set_generator_states(self.shuffle_gens, state["shuffle_gens"])
 
     # -- acting -----------------------------------------------------------
     def policy(self, obs: torch.Tensor, state: torch.Tensor):
@@ -508,20 +546,29 @@ class PPO:
         return total.mean(1)
 
 
+CURVE_KEYS = ("update", "episode_return", "episode_length", "policy_loss", "value_loss", "kl", "lr", "sps")
+"""The learning curve's series: per update, one value per member."""
+
+
 def train(agent: PPO, env, on_update: Callable[[int, dict], None] | None = None,
-          best: BestCheckpoint | None = None) -> dict[str, list]:
+          best: BestCheckpoint | None = None, resume: MidRunCheckpoints | None = None) -> dict[str, list]:
     """Train for ``cfg.updates`` updates. Returns the curve: per-update lists of
     per-member values, each entry a list of length K. ``best``, if given,
-    follows skrl's best-checkpoint rule over the run."""
+    follows skrl's best-checkpoint rule over the run. ``resume``, if given,
+    continues from its newest mid-run checkpoint and writes new ones as they
+    fall due; the result is bit for bit the uninterrupted run's."""
     cfg = agent.cfg
     obs = env.reset()
     state = agent.model.initial_state(env.envs, agent.device)
     k = env.members
     tracker = EpisodeTracker(torch.zeros(k, env.envs, device=agent.device),
                              torch.zeros(k, env.envs, device=agent.device), keep_finished=best is not None)
-    curve: dict[str, list] = {key: [] for key in
-                              ("update", "episode_return", "episode_length", "policy_loss", "value_loss", "kl", "lr", "sps")}
-    for u in range(cfg.updates):
+    curve: dict[str, list] = {key: [] for key in CURVE_KEYS}
+    start = 0
+    saved = resume.load() if resume is not None else None
+    if saved is not None:
+        start, obs, state = _restore(saved, agent, env, tracker, best, curve)
+    for u in range(start, cfg.updates):
         t0 = time.perf_counter()
         roll, obs, state = agent.collect(env, obs, state, tracker)
         metrics = agent.update(roll, obs, state)
@@ -540,4 +587,25 @@ def train(agent: PPO, env, on_update: Callable[[int, dict], None] | None = None,
             on_update(u + 1, row)
         if not bool(agent.active.any()):
             break
+        if resume is not None and u + 1 < cfg.updates and resume.due(u + 1) and getattr(env, "resumable", True):
+            resume.save(u + 1, {"agent": agent.training_state(), "env": env.state_dict(),
+                                "obs": obs.clone(), "state": state.clone(),
+                                "tracker": {"ret": tracker.ret.clone(), "length": tracker.length.clone()},
+                                "best": best.state_dict() if best is not None else None, "curve": curve})
     return curve
+
+
+def _restore(saved: dict, agent: PPO, env, tracker: EpisodeTracker, best: BestCheckpoint | None,
+             curve: dict[str, list]) -> tuple[int, torch.Tensor, torch.Tensor]:
+    """Load a mid-run checkpoint into a freshly built job; (update, obs, state) to go on from."""
+    if (saved["best"] is None) != (best is None) or set(saved["curve"]) != set(curve):
+        raise CheckpointError("the mid-run checkpoint was written with other settings than this job's")
+    agent.load_training_state(saved["agent"])
+    env.load_state_dict(saved["env"])
+    tracker.ret = saved["tracker"]["ret"].to(tracker.ret.device).clone()
+    tracker.length = saved["tracker"]["length"].to(tracker.length.device).clone()
+    if best is not None:
+        best.load_state_dict(saved["best"])
+    for key in curve:
+        curve[key].extend(saved["curve"][key])
+    return int(saved["update"]), saved["obs"].to(agent.device), saved["state"].to(agent.device)

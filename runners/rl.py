@@ -17,6 +17,7 @@ import torch
 from .models import build_model
 from .ppo import PPO, BestCheckpoint, train as train_ppo
 from .record import RunRecord, member_records
+from .resume import MidRunCheckpoints
 from .rng import EVAL_SEED_OFFSET, Stream, member_generators
 from .spec import RunSpec
 from .tasks import make_env
@@ -49,10 +50,12 @@ def train(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -
     best = BestCheckpoint(k, cfg.checkpoint_interval, cfg.write_interval, cfg.rollouts) \
         if cfg.checkpoint_interval > 0 else None
 
+    resume = MidRunCheckpoints(spec.resume, spec.resume_every_min, spec.resume_every_updates) \
+        if spec.resume else None
     t0 = time.perf_counter()
-    curve = train_ppo(agent, env, on_update, best)
+    curve = train_ppo(agent, env, on_update, best, resume)
     synchronize(device)
-    train_seconds = time.perf_counter() - t0
+    train_seconds = time.perf_counter() - t0 + (resume.prior_seconds if resume is not None else 0.0)
 
     eval_returns = [math.nan] * k
     best_returns = [math.nan] * k
@@ -74,8 +77,11 @@ def train(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -
         torch.save({"spec": spec.to_dict(), **final,
                     "best": best.state if best is not None else None}, spec.checkpoint)
 
+    if resume is not None:
+        resume.clear()
     has_best = [best is not None and best.update[m] is not None for m in range(k)]
     metrics = [{"members": k, "updates_done": len(curve["update"]),
+                "resumed_from_update": resume.resumed_from if resume is not None else 0,
                 "best_update": best.update[m] if has_best[m] else None,
                 "best_score": float(best.score[m]) if has_best[m] else None,
                 "eval_best_seconds": best_seconds} for m in range(k)]

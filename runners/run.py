@@ -12,7 +12,7 @@ from typing import Callable
 
 import torch
 
-from . import tasks
+from . import numerics, tasks
 from .spec import RunSpec
 
 
@@ -25,6 +25,9 @@ def run_group(spec: RunSpec | dict, on_update: Callable[[int, dict], None] | Non
     """
     if isinstance(spec, dict):
         spec = RunSpec.from_dict(spec)
+    numerics.check()
+    if torch.device(spec.device).type == "cuda":
+        numerics.pin_cuda()
     if spec.threads > 0:
         torch.set_num_threads(spec.threads)
     return [record.to_dict() for record in tasks.trainer(spec.task)(spec, on_update)]

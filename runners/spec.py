@@ -240,6 +240,16 @@ class RunSpec:
     ``TrackingConfig``'s for tracking."""
     checkpoint: str = ""
     """If set, save the trained members' parameters to this torch file."""
+    resume: str = ""
+    """If set, the path prefix of this job's mid-run checkpoints
+    (``PREFIX.uNNNNNN.pt``, runners/resume.py): the job continues from the
+    newest one and writes new ones as they fall due; they are removed when it
+    finishes. "" = neither."""
+    resume_every_min: float = within(0, low_open=True, default=10.0)
+    """With ``resume``: a mid-run checkpoint at least every this many minutes
+    of training (> 0), so a stop loses at most that much."""
+    resume_every_updates: int = within(0, default=0)
+    """With ``resume``: also one every this many updates (>= 0; 0 = by time only)."""
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "RunSpec":

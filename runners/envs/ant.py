@@ -176,6 +176,7 @@ class Ant(MujocoEnv):
     obs_dim = 60
     act_dim = 8
     salt = Stream.ANT
+    STATE = MujocoEnv.STATE + ("potentials", "prev_potentials")
 
     def __init__(self, seeds: list[int], envs: int, device="cpu",
                  max_episode_steps: int | None = None, params: AntParams | None = None,

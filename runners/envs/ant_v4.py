@@ -77,6 +77,7 @@ class AntV4(MujocoEnv):
     obs_dim = 27
     act_dim = 8
     salt = Stream.ANT_V4
+    STATE = MujocoEnv.STATE + ("x_prev",)
 
     def __init__(self, seeds: list[int], envs: int, device="cpu",
                  max_episode_steps: int = MAX_EPISODE_STEPS, **backend_options):

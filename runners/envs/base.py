@@ -18,6 +18,8 @@ from typing import Protocol, runtime_checkable
 
 import torch
 
+from ..resume import generator_states, set_generator_states
+
 
 @runtime_checkable
 class BatchedEnv(Protocol):
@@ -46,3 +48,23 @@ class BatchedEnv(Protocol):
         truncated [M, N] bool), with auto-reset as described in the module doc.
         """
         ...
+
+
+class EnvState:
+    """Mid-run checkpoints of an env (runners/resume.py): its tensors named in
+    ``STATE`` and its members' random streams (``gens``). An env whose state
+    lives elsewhere too (a physics engine) extends both methods."""
+
+    STATE: tuple[str, ...] = ()
+    gens: list[torch.Generator]
+
+    def state_dict(self) -> dict:
+        out = {name: getattr(self, name).clone() for name in self.STATE}
+        out["gens"] = generator_states(self.gens)
+        return out
+
+    def load_state_dict(self, state: dict) -> None:
+        for name in self.STATE:
+            mine = getattr(self, name)
+            setattr(self, name, state[name].to(device=mine.device, dtype=mine.dtype).clone())
+        set_generator_states(self.gens, state["gens"])

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import torch
 
 from ..rng import Stream, member_generators, uniform
+from .base import EnvState
 
 
 @dataclass
@@ -44,7 +45,7 @@ class CartpoleParams:
         return self.pole_mass * self.pole_length**2 / 12.0
 
 
-class Cartpole:
+class Cartpole(EnvState):
     """Batched Cartpole. obs: [K, N, 4] = (x, x_dot, theta, theta_dot), clipped
     to +-5; actions: [K, N, 1] clipped to [-1, 1], force = 400 N x action.
 
@@ -55,6 +56,7 @@ class Cartpole:
 
     obs_dim = 4
     act_dim = 1
+    STATE = ("state", "steps", "final_obs")
 
     def __init__(self, seeds: list[int], envs: int, device="cpu", params: CartpoleParams | None = None):
         self.p = params or CartpoleParams()

@@ -52,6 +52,8 @@ class CpuBackend:
 
     device = torch.device("cpu")
     dtype = torch.float64
+    resumable = True
+    """Mid-run checkpoints capture its whole state (:meth:`state_dict`)."""
 
     def __init__(self, model: mujoco.MjModel, nsim: int, nstep: int, nthread: int):
         from mujoco import batch
@@ -70,6 +72,19 @@ class CpuBackend:
         self.xpos = _torch_view(self._xpos)
         self.sensordata = (_torch_view(self._sensordata) if self._sensordata is not None
                            else torch.zeros(nsim, 0, dtype=torch.float64))
+
+    def state_dict(self) -> dict:
+        """Every simulation's mjSTATE_INTEGRATION row ([S, nstate] float64):
+        time, qpos, qvel, act, the solver's warm start, controls, applied
+        forces, mocap and plugin state, which is all a later step reads (the
+        batch's derived fields are recomputed by it)."""
+        return {"state": torch.from_numpy(self.batch.state.copy())}
+
+    def load_state_dict(self, state: dict) -> None:
+        saved = state["state"]
+        if tuple(saved.shape) != self.batch.state.shape:
+            raise ValueError(f"physics state of shape {tuple(saved.shape)}; this batch holds {self.batch.state.shape}")
+        self.batch.state[:] = saved.numpy()
 
     def step(self, ctrl: torch.Tensor) -> None:
         """ctrl: [S, nu]. Advances every simulation by ``nstep`` substeps."""
@@ -98,6 +113,7 @@ class WarpBackend:
     """
 
     dtype = torch.float32
+    resumable = False
 
     def __init__(self, model: mujoco.MjModel, nsim: int, nstep: int, warp_device: str,
                  nconmax: int | None = None, njmax: int | None = None):
@@ -125,6 +141,13 @@ class WarpBackend:
         self._mask = torch.zeros(nsim, dtype=torch.bool, device=self.device)
         self._wmask = wp.from_torch(self._mask)
         self._graph = None
+
+    def state_dict(self) -> dict:
+        raise NotImplementedError("mid-run checkpoints of backend=warp are not implemented: "
+                                  "its solver state is not captured; the job restarts from update 0")
+
+    def load_state_dict(self, state: dict) -> None:
+        self.state_dict()
 
     def _substeps(self) -> None:
         for _ in range(self.nstep):

@@ -13,6 +13,7 @@ from __future__ import annotations
 import torch
 
 from ..rng import Stream, member_generators
+from .base import EnvState
 from .mujoco_backend import make_backend
 
 
@@ -24,7 +25,7 @@ def parse_options(options: dict) -> dict:
     return options
 
 
-class MujocoEnv:
+class MujocoEnv(EnvState):
     """Base of a batched MuJoCo task over [members, envs].
 
     Subclasses set ``obs_dim``, ``act_dim``, ``salt`` and implement
@@ -41,6 +42,8 @@ class MujocoEnv:
     obs_dim: int
     act_dim: int
     salt: Stream
+    STATE = ("steps", "actions", "final_obs")
+    """Extended by a task with the tensors its reward carries across steps."""
 
     def __init__(self, model, seeds: list[int], envs: int, device, nstep: int,
                  max_episode_steps: int, backend: str = "cpu", nthread: int = 0,
@@ -60,6 +63,20 @@ class MujocoEnv:
         self.steps = torch.zeros(shape, dtype=torch.long, device=self.sim.device)
         self.final_obs = torch.zeros(*shape, self.obs_dim, dtype=dtype, device=self.device)
         self.actions = torch.zeros(*shape, self.act_dim, dtype=self.sim.dtype, device=self.sim.device)
+
+    # ---- mid-run checkpoints ----------------------------------------------------
+    @property
+    def resumable(self) -> bool:
+        """Whether :meth:`state_dict` captures the physics (not on Warp)."""
+        return self.sim.resumable
+
+    def state_dict(self) -> dict:
+        """The env's tensors and streams, and every simulation's integration state."""
+        return {**super().state_dict(), "sim": self.sim.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        super().load_state_dict(state)
+        self.sim.load_state_dict(state["sim"])
 
     # ---- views ---------------------------------------------------------------
     def _mn(self, t: torch.Tensor) -> torch.Tensor:
