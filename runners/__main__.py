@@ -22,7 +22,7 @@ import json
 import sys
 import time
 
-from . import tasks
+from . import numerics, tasks
 from .run import run_group
 from .spec import LEGACY_SEEDS_KEY, RunSpec, check_ranges
 
@@ -113,6 +113,11 @@ def main(argv: list[str]) -> int:
         print(__doc__)
         return 0 if argv else 2
     spec = parse(argv)
+    try:
+        numerics.check()
+    except numerics.NumericsError as e:
+        _fail(str(e))
+    print(numerics.summary(), file=sys.stderr)
     t0 = time.perf_counter()
 
     def progress(update: int, row: dict) -> None:

@@ -34,6 +34,13 @@ class Task:
     sections: tuple[str, ...] = ("ppo", "snn", "popsan")
     """The RunSpec setting sections its trainer reads (the others are carried, unused)."""
 
+    @property
+    def resumable(self) -> bool:
+        """Whether its trainer writes and resumes mid-run checkpoints
+        (``RunSpec.resume``): the PPO trainer of the RL tasks does; tracking's
+        epochs take minutes and restart."""
+        return self.env is not None
+
 
 MUJOCO_OPTIONS = ("max_episode_steps", "backend", "nthread", "dtype", "warp_device", "nconmax", "njmax")
 """The options of the MuJoCo tasks: the episode length and MujocoEnv's backend arguments."""

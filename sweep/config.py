@@ -25,6 +25,7 @@ from typing import Any
 
 from omegaconf import MISSING, DictConfig, OmegaConf
 
+from runners import numerics
 from runners.models import SEPARATE_CRITIC
 from runners.tasks import check_options, task_sections
 from runners.spec import (RESETS, SURROGATES, VALUE_SCALER_UPDATES, PopSANConfig, PPOConfig, SNNConfig,
@@ -229,6 +230,13 @@ class SweepConfig:
     part of the sweep's identity."""
     checkpoints: bool = False
     """Save each job's trained members under SWEEP/checkpoints/JOB_ID.pt."""
+    resume_every_min: float = within(0, default=10.0)
+    """Mid-run checkpoints: each RL job writes its whole training state under
+    SWEEP/resume/ at least every this many minutes (>= 0; 0 = never), and an
+    attempt after any stop continues from there, bit for bit (runners/resume.py).
+    A finished job's are removed."""
+    resume_every_updates: int = within(0, default=0)
+    """Also one every this many PPO updates (>= 0; 0 = by time only)."""
     ledger_journal: str = "wal"
     """SQLite journal of the ledger: wal (fast, readers on this host) | delete
     (for a sweep folder on a network filesystem read from other hosts)."""
@@ -281,6 +289,10 @@ def validate(c: SweepConfig) -> None:
     Every numeric range is declared once, next to its field (``within``), and
     checked here by one generic pass; what follows are the choices and the
     constraints between fields."""
+    try:
+        numerics.check()  # before anything is written: the workers would refuse each job
+    except numerics.NumericsError as e:
+        raise ConfigError(str(e)) from e
     try:
         check_ranges(c)
     except ValueError as e:

@@ -13,6 +13,8 @@ import time
 from collections import deque
 from pathlib import Path
 
+from runners import tasks
+from runners.resume import latest as latest_checkpoint
 from sweep import executors
 from sweep.config import SweepConfig
 from sweep.executors import Event
@@ -24,6 +26,8 @@ from sweep.worker import Attempt
 
 log = logging.getLogger("sweep")
 
+RESUME_DIR = "resume"
+"""The sweep folder's subfolder of mid-run checkpoints (runners/resume.py)."""
 INTERRUPTED = "interrupted"
 """What :func:`dispatch` returns after Ctrl-C or SIGTERM."""
 
@@ -118,9 +122,15 @@ class _Loop:
                           hook=job.hook, hook_args=job.hook_args)
         if self.cfg.checkpoints:
             attempt.spec["checkpoint"] = str(self.sweep_dir / "checkpoints" / f"{job.job_id}.pt")
+        resumed_from = None
+        if self.cfg.resume_every_min > 0 and tasks.get(job.spec["task"]).resumable:
+            prefix = self.sweep_dir / RESUME_DIR / job.job_id
+            attempt.spec.update(resume=str(prefix), resume_every_min=self.cfg.resume_every_min,
+                                resume_every_updates=self.cfg.resume_every_updates)
+            resumed_from = latest_checkpoint(prefix)
         worker = ex.submit(attempt, self.limit)  # fills in the attempt's device and threads
         started = time.time()
-        self.ledger.start_attempt(job, attempt.attempt, attempt.spec, worker, started)
+        self.ledger.start_attempt(job, attempt.attempt, attempt.spec, worker, started, resumed_from)
         self.tries[job.job_id] += 1
         self.inflight[job.job_id] = (attempt.attempt, started)
         log.info("start %s attempt %d on %s", job.job_id, attempt.attempt, worker)

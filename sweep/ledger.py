@@ -32,8 +32,10 @@ from sweep.plan import Job, Run
 
 FILENAME = "ledger.sqlite"
 
-RESULT_KEYS = RECORD_FIELDS
-"""Exactly the keys of one result record of ``runners.run_group`` (runners.record.RunRecord, docs/ledger.md)."""
+RESULT_KEYS = RECORD_FIELDS + ("machine",)
+"""Exactly the keys of one result record: those of ``runners.run_group``
+(runners.record.RunRecord, docs/ledger.md) and ``machine``, which the worker
+adds (sweep/worker.py)."""
 
 SCHEMA = """
 BEGIN;
@@ -51,7 +53,7 @@ CREATE TABLE IF NOT EXISTS jobs (
 );
 CREATE TABLE IF NOT EXISTS attempts (
     job_id TEXT, attempt INTEGER, started_at REAL, finished_at REAL,
-    outcome TEXT, error TEXT, worker TEXT,
+    outcome TEXT, error TEXT, worker TEXT, resumed_from INTEGER,
     PRIMARY KEY (job_id, attempt)
 );
 CREATE TABLE IF NOT EXISTS runs (
@@ -61,7 +63,7 @@ CREATE TABLE IF NOT EXISTS runs (
     status TEXT NOT NULL DEFAULT 'pending', reason TEXT,
     eval_return REAL, eval_loss REAL, train_seconds REAL, eval_seconds REAL,
     n_params INTEGER, device TEXT, metrics TEXT, curve TEXT, finished_at REAL,
-    eval_return_best REAL, variant TEXT
+    eval_return_best REAL, variant TEXT, machine TEXT
 );
 CREATE INDEX IF NOT EXISTS runs_cell ON runs (task, net, topology);
 CREATE INDEX IF NOT EXISTS runs_job ON runs (job_id);
@@ -181,10 +183,11 @@ class Ledger:
 
     def _migrate(self) -> None:
         """Columns added to the documented schema since a ledger was created."""
-        have = {row[1] for row in self.con.execute("PRAGMA table_info(runs)")}
-        for column, kind in (("eval_return_best", "REAL"), ("variant", "TEXT")):
+        for table, column, kind in (("runs", "eval_return_best", "REAL"), ("runs", "variant", "TEXT"),
+                                    ("runs", "machine", "TEXT"), ("attempts", "resumed_from", "INTEGER")):
+            have = {row[1] for row in self.con.execute(f"PRAGMA table_info({table})")}
             if column not in have:
-                self.con.execute(f"ALTER TABLE runs ADD COLUMN {column} {kind}")
+                self.con.execute(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
 
     def close(self) -> None:
         self.con.close()
@@ -253,15 +256,18 @@ class Ledger:
         row = self.con.execute("SELECT attempts FROM jobs WHERE job_id = ?", (job_id,)).fetchone()
         return row[0] if row else 0
 
-    def start_attempt(self, job: Job, attempt: int, spec: dict, worker: str, now: float) -> None:
+    def start_attempt(self, job: Job, attempt: int, spec: dict, worker: str, now: float,
+                      resumed_from: int | None = None) -> None:
         """Mark a job running as attempt number ``attempt`` (1-based, over all
-        invocations), with the exact spec its worker received."""
+        invocations), with the exact spec its worker received; ``resumed_from``:
+        the update of the mid-run checkpoint it continues from (0: from the
+        start; None: the job writes none)."""
         self.con.execute(
             "UPDATE jobs SET status = 'running', attempts = ?, started_at = ?, finished_at = NULL, "
             "spec = ?, worker = ? WHERE job_id = ?",
             (attempt, now, json.dumps(spec), worker, job.job_id))
-        self.con.execute("INSERT OR REPLACE INTO attempts (job_id, attempt, started_at, worker) "
-                         "VALUES (?, ?, ?, ?)", (job.job_id, attempt, now, worker))
+        self.con.execute("INSERT OR REPLACE INTO attempts (job_id, attempt, started_at, worker, resumed_from) "
+                         "VALUES (?, ?, ?, ?, ?)", (job.job_id, attempt, now, worker, resumed_from))
         self.con.commit()
 
     def finish_job(self, job: Job, attempt: int, results: list[dict], worker: str,
@@ -276,11 +282,11 @@ class Ledger:
                          _real(r.get("eval_seconds")), _int(r.get("n_params")),
                          _text(r.get("device")), json.dumps(r.get("metrics") or {}, default=_jsonable),
                          compact_curve(r.get("curve") or {}), now, job.job_id,
-                         run.run_id))
+                         json.dumps(r["machine"]) if r.get("machine") else None, run.run_id))
         self.con.executemany(
             "UPDATE runs SET status = ?, reason = ?, eval_return = ?, eval_return_best = ?, eval_loss = ?, "
             "train_seconds = ?, eval_seconds = ?, n_params = ?, device = ?, metrics = ?, "
-            "curve = ?, finished_at = ?, job_id = ? WHERE run_id = ?", rows)
+            "curve = ?, finished_at = ?, job_id = ?, machine = ? WHERE run_id = ?", rows)
         self.con.execute(
             "UPDATE jobs SET status = 'done', finished_at = ?, wall_seconds = ?, worker = ?, "
             "error = NULL WHERE job_id = ?", (now, now - started, worker, job.job_id))
@@ -365,6 +371,8 @@ def check_results(job: Job, results: Any) -> None:
     for r in results:
         # Added after the first runners were written: a runner without it has no best checkpoint.
         r.setdefault("eval_return_best", None)
+        # Added by the worker (sweep/worker.py), not the runner: where it trained.
+        r.setdefault("machine", None)
         if set(r) != set(RESULT_KEYS):
             extra, missing = sorted(set(r) - set(RESULT_KEYS)), sorted(set(RESULT_KEYS) - set(r))
             raise ValueError(f"result keys differ from docs/ledger.md: extra {extra}, missing {missing}")

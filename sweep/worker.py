@@ -56,6 +56,7 @@ def execute(task: Attempt, on_update: Callable | None = None,
     ``on_start`` is called once the runner is imported and about to run: the
     moment from which ``executor.timeout_min`` counts (a cold worker's imports
     are not the job's time)."""
+    from runners import numerics
     from runners.spec import RunSpec
 
     threads = int(task.spec.get("threads") or 0)
@@ -70,6 +71,10 @@ def execute(task: Attempt, on_update: Callable | None = None,
     if on_start is not None:
         on_start()
     records = runner(spec, on_update=on_update)
+    machine = numerics.describe(spec.device)
+    for r in records if isinstance(records, list) else []:
+        if isinstance(r, dict):
+            r["machine"] = machine
     return records, describe_worker(task.spec.get("device", "cpu"))
 
 
