@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import glob
 import os
+import pickle
 import re
 import time
 from pathlib import Path
@@ -40,6 +41,28 @@ checkpoint's write, ``resume-written`` right after its rename."""
 
 class CheckpointError(ValueError):
     """A mid-run checkpoint that cannot be used (one line)."""
+
+
+def load_plain(path: str | Path) -> Any:
+    """A checkpoint file's contents, read without ever running code from it
+    (``torch.load(weights_only=True)``: tensors, numbers, strings, lists,
+    dicts). Raises :class:`CheckpointError` (one line) for a file that holds
+    anything else, such as a pickled object whose loading would run code, or
+    that is not a torch file at all."""
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as e:
+        raise CheckpointError(f"{path}: refused: it holds objects other than tensors and plain data, and "
+                              f"loading those could run code ({_first_line(e)})") from e
+    except FileNotFoundError:
+        raise
+    except (EOFError, RuntimeError, OSError, ValueError, KeyError) as e:
+        raise CheckpointError(f"{path}: not a readable checkpoint ({_first_line(e)})") from e
+
+
+def _first_line(e: BaseException) -> str:
+    lines = str(e).strip().splitlines()
+    return lines[0][:200] if lines else type(e).__name__
 
 
 def _failpoint(name: str) -> None:
@@ -112,8 +135,8 @@ class MidRunCheckpoints:
         skipped for the one before it."""
         for update, path in reversed(checkpoints(self.prefix)):
             try:
-                state = torch.load(path, map_location="cpu", weights_only=True)
-            except Exception:
+                state = load_plain(path)
+            except (CheckpointError, OSError):
                 continue
             if not isinstance(state, dict) or state.get("update") != update:
                 continue

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 from typing import Callable
 
 import torch
@@ -17,7 +18,7 @@ import torch
 from .models import build_model
 from .ppo import PPO, BestCheckpoint, train as train_ppo
 from .record import RunRecord, member_records
-from .resume import MidRunCheckpoints
+from .resume import CheckpointError, MidRunCheckpoints, load_plain, write_atomic
 from .rng import EVAL_SEED_OFFSET, Stream, member_generators
 from .spec import RunSpec
 from .tasks import make_env
@@ -74,8 +75,9 @@ def train(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -
             best_seconds = time.perf_counter() - t0
 
     if spec.checkpoint:
-        torch.save({"spec": spec.to_dict(), **final,
-                    "best": best.state if best is not None else None}, spec.checkpoint)
+        # Atomic, and never through a symlink planted at the path (runners/resume.py).
+        write_atomic({"spec": spec.to_dict(), **final, "best": best.state if best is not None else None},
+                     Path(spec.checkpoint))
 
     if resume is not None:
         resume.clear()
@@ -99,7 +101,9 @@ def read_checkpoint(path: str, which: str | None = "final") -> tuple[RunSpec, di
     the final policy; ``state`` holds the model's and the scalers' state dicts."""
     if which not in ("final", "best", None):
         raise ValueError(f"which: '{which}'; allowed: final, best")
-    saved = torch.load(path, map_location="cpu", weights_only=False)
+    saved = load_plain(path)
+    if not isinstance(saved, dict) or not isinstance(saved.get("spec"), dict) or "model" not in saved:
+        raise CheckpointError(f"{path}: not a policy checkpoint of runners.rl.train (no spec and model)")
     spec = RunSpec.from_dict(saved["spec"])
     if which is None:
         which = "best" if saved.get("best") is not None else "final"
