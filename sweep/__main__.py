@@ -69,6 +69,7 @@ def usage() -> str:
             lines.append(f"  {group:<10} {', '.join(options(group))}")
     lines += ["", "Any field can be overridden (key=value; lists quoted: grid.topologies='[[64],[64,64]]').",
               "dry_run=true prints the plan and writes nothing. The same command again resumes.",
+              "python -m sweep verify RESULTS_DIR [--runs N | --run ID]: retrain finished runs, compare bits.",
               "Exit codes: 0 every run has a result, 1 some failed, 2 bad config or folder in use, 130 interrupted."]
     return "\n".join(lines)
 
@@ -166,6 +167,10 @@ def _print_cfg(cfg, package: str | None) -> None:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     command = list(argv)  # as typed, -m included: what the ledger records as the command
+    if argv and argv[0] == "verify":  # retrain finished runs and compare (sweep/verify.py)
+        from sweep.verify import main as verify
+
+        return verify(argv[1:])
     if any(a in ("-h", "--help") for a in argv):
         print(usage())
         return 0
