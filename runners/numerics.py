@@ -13,6 +13,7 @@ ATen (torch's CPU kernels)  ``ATEN_CPU_CAPABILITY``    ``avx2``
 MKL (float32 matmuls)       ``MKL_CBWR``               ``AVX2,STRICT``
 oneDNN                      ``ONEDNN_MAX_CPU_ISA``     ``AVX2``
 inductor (fused LIF)        ``cpp.simdlen``            256 bits (AVX2)
+inductor's C++ compiler     ``cpp.march``              ``x86-64-v3`` (not native)
 ==========================  =========================  ==========================
 
 Each of the first three is read once per process, when the library first
@@ -44,6 +45,10 @@ PINNED_ENV = {
 """The environment of pinned mode; these override whatever the process was given."""
 INDUCTOR_SIMDLEN = 256
 """The vector width inductor compiles for in pinned mode (AVX2's)."""
+INDUCTOR_MARCH = "x86-64-v3"
+"""The ``-march`` inductor's kernels are compiled with in pinned mode: the AVX2 +
+FMA level of x86-64, where inductor's default, ``native``, would let the
+compiler use whatever the machine has (AVX-512 included)."""
 BASELINE_FLAGS = ("avx2", "fma")
 """The CPU flags the pinned baseline needs."""
 ATEN_CAPABILITY = "AVX2"
@@ -142,6 +147,7 @@ def pin_compiler() -> None:
         import torch._inductor.config as inductor
 
         inductor.cpp.simdlen = INDUCTOR_SIMDLEN
+        inductor.cpp.march = INDUCTOR_MARCH
 
 
 def pin_cuda() -> None:
@@ -158,7 +164,7 @@ def summary() -> str:
     if _state.get("mode") != "pinned":
         return f"numerics: native ({_state.get('note') or 'not pinned'}): results repeat on this machine only"
     return ("numerics: pinned (" + ", ".join(f"{k}={v}" for k, v in PINNED_ENV.items())
-            + f", inductor simdlen={INDUCTOR_SIMDLEN}); set {MODE_ENV}=native to leave the choice to the libraries")
+            + f", inductor simdlen={INDUCTOR_SIMDLEN} march={INDUCTOR_MARCH}); set {MODE_ENV}=native to leave the choice to the libraries")
 
 
 def describe(device: str = "cpu") -> dict:
