@@ -48,7 +48,7 @@ RUN_COLUMNS = (
     "sweep", "run_id", "job_id", "task", "net", "topology", "arch", "layers",
     "width", "n_params", "seed", "status", "reason", "eval_return", "eval_return_best",
     "eval_loss", "score", "score_best", "train_seconds", "eval_seconds", "device", "job_status",
-    "job_error", "finished_at", "variant", "series", "metrics", "base_net",
+    "job_error", "finished_at", "variant", "series", "metrics", "base_net", "machine",
 )
 
 
@@ -191,8 +191,9 @@ def _tidy_runs(raw: pd.DataFrame, jobs: pd.DataFrame, sweep: str) -> pd.DataFram
     else:
         runs["job_status"] = None
         runs["job_error"] = None
-    runs["metrics"] = [(_json(t, {}) if isinstance(t, str) else {}) or {} for t in runs["metrics"]] \
-        if "metrics" in runs else [{} for _ in range(len(runs))]
+    for column in ("metrics", "machine"):  # JSON objects; machine: where the run trained (docs/numerics.md)
+        runs[column] = [(_json(t, {}) if isinstance(t, str) else {}) or {} for t in runs[column]] \
+            if column in runs else [{} for _ in range(len(runs))]
     runs["sweep"] = sweep
     # The values of the sweep's extra axes (-m KEY=A,B), as "key=value, ...": one series each.
     runs["variant"] = [", ".join(f"{k}={v}" for k, v in (_json(t, {}) or {}).items())

@@ -243,6 +243,11 @@ def _provenance(b: _Builder, sweep: Sweep):
             rows += [(f"version {k}", v) for k, v in sorted(versions.items())]
         b.table(pd.DataFrame(rows, columns=["key", "value"]).astype(str),
                 f"provenance_{name}", f"Provenance of {name}")
+        machines = tables.machines_table(sweep.runs[sweep.runs["sweep"] == name]) if not sweep.runs.empty else None
+        if machines is not None and not machines.empty:
+            b.table(machines, f"machines_{name}", "Where the finished runs trained (runs.machine; numerics "
+                    "pinned: the same bits on any x86-64 machine at the same thread count, docs/numerics.md)",
+                    digits=0)
         if meta.get("config") is not None:
             b.code(json.dumps(meta["config"], indent=2, sort_keys=True), "Resolved config")
 
@@ -539,9 +544,16 @@ def _problems(b: _Builder, sweep: Sweep):
         if not bad.empty:
             bad = bad.assign(error=bad["error"].map(
                 lambda e: e.strip().splitlines()[-1] if isinstance(e, str) and e.strip() else ""))
-            b.table(bad[["job_id", "attempt", "outcome", "error"]].reset_index(drop=True),
+            shown = ["job_id", "attempt", "outcome", *(["resumed_from"] if "resumed_from" in bad else []), "error"]
+            b.table(bad[shown].reset_index(drop=True),
                     "failed_attempts", "Attempts that did not succeed (a job is retried up to "
                     "max_attempts; a later attempt may have succeeded)", digits=0)
+        if "resumed_from" in att:
+            resumed = att[att["resumed_from"].fillna(0) > 0]
+            if not resumed.empty:
+                b.table(resumed[["job_id", "attempt", "outcome", "resumed_from"]].reset_index(drop=True),
+                        "resumed_attempts", "Attempts that continued a job from its mid-run checkpoint "
+                        "(resumed_from: the update it held; docs/resume.md)", digits=0)
     jobs = sweep.jobs
     if not jobs.empty and "error" in jobs:
         failed = jobs[jobs["error"].notna() & (jobs["error"].astype(str).str.strip() != "")

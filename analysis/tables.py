@@ -358,3 +358,21 @@ def to_html(df: pd.DataFrame, digits: dict[str, int] | int = 2) -> str:
             for c, v, n in zip(df.columns, row, num)) + "</tr>"
         for row in df.itertuples(index=False))
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+MACHINE_KEYS = ("cpu", "isa", "numerics", "threads", "torch", "cuda_device")
+"""What tells two runs' machines apart, in the order the table shows them."""
+
+
+def machines_table(runs: pd.DataFrame) -> pd.DataFrame:
+    """Finished runs per machine (runs.machine): one row per distinct (CPU, ATen
+    ISA, numerics, threads, torch, CUDA device), with its run count; runs from
+    before the column was written count as "unrecorded"."""
+    done = runs[runs["status"].isin(["ok", "diverged"])]
+    if done.empty:
+        return pd.DataFrame()
+    keys = [tuple(str(m.get(k, "")) if isinstance(m, dict) and m else "unrecorded" if k == "cpu" else ""
+                  for k in MACHINE_KEYS) for m in done["machine"]]
+    counts = pd.Series(keys).value_counts()
+    rows = [dict(zip(MACHINE_KEYS, key), runs=int(n)) for key, n in counts.items()]
+    return pd.DataFrame(rows, columns=[*MACHINE_KEYS, "runs"])
