@@ -14,7 +14,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from analysis.report import write_report
+from analysis.report import UnsafeFolder, write_report
 
 
 def export(argv: list[str]) -> int:
@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         path = write_report(args.paths if len(args.paths) > 1 else args.paths[0], args.out, args.all_runs)
-    except FileNotFoundError as e:
+    except (FileNotFoundError, UnsafeFolder) as e:
         print(f"python -m analysis: {e}", file=sys.stderr)
         return 2
     print(path)

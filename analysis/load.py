@@ -355,3 +355,18 @@ def scored(runs: pd.DataFrame) -> pd.DataFrame:
     :data:`SCORED_STATUSES` and a finite score."""
     keep = runs["status"].isin(SCORED_STATUSES) & np.isfinite(runs["score"].astype(float))
     return runs[keep]
+
+
+def first_link(folder: Path, names: Sequence[str]) -> Path | None:
+    """The first of ``folder/NAME`` (or an entry of such a subfolder) that is
+    a symbolic link, else None. Whoever writes those names in a results
+    folder (the sweep, the report) refuses to write through one: a results
+    folder is shared and copied, and a planted link would redirect the write
+    outside it."""
+    for name in names:
+        path = Path(folder) / name
+        for p in [path, *(path.iterdir() if path.is_dir() and not path.is_symlink() else [])]:
+            if p.is_symlink():
+                return p
+    return None
+

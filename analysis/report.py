@@ -35,8 +35,8 @@ import pandas as pd
 from matplotlib.figure import Figure
 
 from analysis import claims, figures, policies, search, stats, tables
-from analysis.load import (FINISHED_STATUSES, Sweep, complete_seed_rounds, first_rounds, load, nets_in, scored, tasks_in,
-                           with_evaluation)
+from analysis.load import (FINISHED_STATUSES, Sweep, complete_seed_rounds, first_link, first_rounds, load,
+                           nets_in, scored, tasks_in, with_evaluation)
 
 PNG_DPI = 110
 
@@ -671,6 +671,22 @@ def _render_html(blocks: Sequence[Block], title: str) -> str:
             + "\n".join(out) + "\n</body></html>\n")
 
 
+class UnsafeFolder(ValueError):
+    """The report's folder holds a symbolic link where the report writes (one line)."""
+
+
+REPORT_FILES = ("report.html", "report.md", "figures", "tables")
+
+
+def refuse_links(out_dir: Path) -> None:
+    """UnsafeFolder where a file or folder the report writes, or an entry of
+    its figures/ or tables/, is a symbolic link (the report would write
+    through it, outside the folder)."""
+    link = first_link(out_dir, REPORT_FILES)
+    if link is not None:
+        raise UnsafeFolder(f"{link} is a symbolic link; the report writes there: remove the link")
+
+
 def write_report(sweep_dir: Path | str | Sequence[Path | str],
                  out_dir: Path | str | None = None, all_runs: bool = False) -> Path:
     """Write ``report.html`` and ``report.md`` for one or several sweeps.
@@ -699,6 +715,7 @@ def write_report(sweep_dir: Path | str | Sequence[Path | str],
         out_dir = first if first.is_dir() else first.parent
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    refuse_links(out_dir)
 
     names = ", ".join(sweep.meta) or "sweep"
     b = _Builder(out_dir)

@@ -33,6 +33,22 @@ from sweep.plan import settings, settings_diff
 log = logging.getLogger("sweep")
 
 LOG_FILE = "sweep.log"
+WRITTEN = (LOG_FILE, FILENAME, FILENAME + "-wal", FILENAME + "-shm", FILENAME + "-journal", "checkpoints",
+           "resume", "submitit", "figures", "tables", "report.html", "report.md", "optuna.journal")
+"""What a sweep (and its report) writes in its folder: none of it may be a symbolic link."""
+
+
+def refuse_links(sweep_dir: Path) -> None:
+    """ConfigError (one line) where something the sweep writes in ``sweep_dir``,
+    or inside its subfolders, is a symbolic link: writing through it would
+    change a file outside the folder (a shared or copied results folder may
+    carry one)."""
+    from analysis.load import first_link
+
+    link = first_link(sweep_dir, WRITTEN) if sweep_dir.is_dir() else None
+    if link is not None:
+        raise ConfigError(f"results_dir: {link} is a symbolic link (to {os.readlink(link)}); the sweep "
+                          "writes there and would write through it: remove the link")
 """Every line the sweep logs, in the sweep folder."""
 
 
@@ -91,6 +107,7 @@ def run(cfg: SweepConfig, argv: list[str], print_plan: Callable[[set[str]], None
         print_plan(finished)
         return 0
     resolve_runner(cfg.runner)  # imports it: code execution, only now that jobs will run
+    refuse_links(sweep_dir)
     make_sweep_dir(sweep_dir)
     with SweepLock(sweep_dir), log_to(sweep_dir / LOG_FILE):
         session = None

@@ -18,7 +18,8 @@ import sqlite3
 import sys
 from pathlib import Path
 
-from sweep.ledger import FILENAME, Ledger, copy_compact, failpoint
+from sweep.ledger import FILENAME, Ledger, NotALedger, copy_compact, existing, failpoint
+from sweep.lock import SweepLock, SweepLocked
 
 
 def _ledger_path(p: Path) -> Path:
@@ -36,11 +37,21 @@ def snapshot(src: Path, dst: Path) -> Path:
         # SQLite would replay that journal into the new file: a sweep runs there, or one crashed.
         raise FileExistsError(f"{leftovers[0]} exists beside the destination (a sweep runs there or "
                               "crashed); stop it or move that folder away first")
-    tmp = dst.with_name(dst.name + ".partial")
-    tmp.unlink(missing_ok=True)
-    copy_compact(src, tmp)
-    failpoint("snapshot-copied")
-    os.replace(tmp, dst)  # the old snapshot stays whole until the new one is complete
+    if dst.is_symlink():
+        raise FileExistsError(f"{dst} is a symbolic link; a snapshot would replace it: remove the link")
+    existing(dst)  # NotALedger for a file there that is not a ledger: never overwritten
+    # A sweep running in the destination folder holds its lock: a snapshot
+    # must not replace a live ledger under it. Holding the lock meanwhile
+    # also keeps a sweep from starting there mid-copy.
+    with SweepLock(dst.parent):
+        tmp = dst.with_name(dst.name + ".partial")
+        tmp.unlink(missing_ok=True)
+        try:
+            copy_compact(src, tmp)
+            failpoint("snapshot-copied")
+            os.replace(tmp, dst)  # the old snapshot stays whole until the new one is complete
+        finally:
+            tmp.unlink(missing_ok=True)
     return dst
 
 
@@ -50,7 +61,7 @@ def main(argv: list[str]) -> int:
         return 2
     try:
         out = snapshot(Path(argv[0]), Path(argv[1]))
-    except (OSError, sqlite3.Error) as e:
+    except (OSError, sqlite3.Error, NotALedger, SweepLocked) as e:
         print(f"snapshot: {e}", file=sys.stderr)
         return 2
     ledger = Ledger(out, readonly=True)
