@@ -48,7 +48,7 @@ QUICK: dict[str, list[str]] = {
     "bench_ant_env.py": ["--envs", "512", "--steps", "5", "--repeats", "1"],
     "bench_ant_learning.py": ["--envs", "64", "--eval-envs", "8", "--updates", "2"],
     "bench_ant_cells.py": ["--updates", "1", "--threads", "1", "--cells", "ann:256", "snn:256"],
-    "bench_numerics.py": ["--updates", "2"],
+    "bench_numerics.py": ["--updates", "2", "--rounds", "1"],
     "bench_tracking.py": ["--members", "4", "--samples", "100", "--skip-grid"],
     "bench_skrl.py": ["--seeds", "5", "--compile"],  # minutes; 5 seeds give the timing, not the returns
     "bench_grid_cost.py": ["--quick"],
