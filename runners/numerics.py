@@ -164,7 +164,8 @@ def summary() -> str:
     if _state.get("mode") != "pinned":
         return f"numerics: native ({_state.get('note') or 'not pinned'}): results repeat on this machine only"
     return ("numerics: pinned (" + ", ".join(f"{k}={v}" for k, v in PINNED_ENV.items())
-            + f", inductor simdlen={INDUCTOR_SIMDLEN} march={INDUCTOR_MARCH}); set {MODE_ENV}=native to leave the choice to the libraries")
+            + f", inductor simdlen={INDUCTOR_SIMDLEN} march={INDUCTOR_MARCH}); "
+            f"set {MODE_ENV}=native to leave the choice to the libraries")
 
 
 def describe(device: str = "cpu") -> dict:

@@ -224,7 +224,8 @@ class BestCheckpoint:
 
     def load_state_dict(self, state: dict) -> None:
         if len(state["recent"]) != len(self.recent):
-            raise ValueError(f"best-checkpoint state for {len(state['recent'])} members, this job has {len(self.recent)}")
+            raise ValueError(f"best-checkpoint state for {len(state['recent'])} members, "
+                             f"this job has {len(self.recent)}")
         for mine, saved in zip(self.recent, state["recent"]):
             mine.clear()
             mine.extend(saved)

@@ -29,6 +29,15 @@ def trained(tmp_path_factory):
     return tmp / "sweep"
 
 
+def _copy(sweep: Path, to: Path) -> Path:
+    """A copy of the sweep's ledger in a folder of its own, to alter."""
+    to.mkdir()
+    con = sqlite3.connect(sweep / "ledger.sqlite")
+    con.execute(f"VACUUM INTO '{to / 'ledger.sqlite'}'")
+    con.close()
+    return to
+
+
 def test_runs_retrained_here_are_identical(trained, tmp_path):
     out = _sweep("verify", str(trained), "--runs", "2", "--any-commit", "--out", str(tmp_path / "v"), cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-2000:]
@@ -38,11 +47,7 @@ def test_runs_retrained_here_are_identical(trained, tmp_path):
 
 
 def test_a_recorded_figure_that_moved_is_named_and_fails_for_a_pinned_run(trained, tmp_path):
-    copy = tmp_path / "copy"
-    copy.mkdir()
-    con = sqlite3.connect(trained / "ledger.sqlite")
-    con.execute(f"VACUUM INTO '{copy / 'ledger.sqlite'}'")
-    con.close()
+    copy = _copy(trained, tmp_path / "copy")
     con = sqlite3.connect(copy / "ledger.sqlite")
     run_id = "cartpole.snn.8.s0"
     con.execute("UPDATE runs SET eval_return = eval_return + 0.5 WHERE run_id = ?", (run_id,))
@@ -54,11 +59,7 @@ def test_a_recorded_figure_that_moved_is_named_and_fails_for_a_pinned_run(traine
 
 
 def test_runs_of_another_commit_are_refused_in_one_line(trained, tmp_path):
-    copy = tmp_path / "copy"
-    copy.mkdir()
-    con = sqlite3.connect(trained / "ledger.sqlite")
-    con.execute(f"VACUUM INTO '{copy / 'ledger.sqlite'}'")
-    con.close()
+    copy = _copy(trained, tmp_path / "copy")
     con = sqlite3.connect(copy / "ledger.sqlite")
     con.execute("UPDATE meta SET value = ? WHERE key = 'git_commit'", (json.dumps("0" * 40),))
     con.commit()
