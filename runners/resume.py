@@ -28,9 +28,12 @@ import pickle
 import re
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
-import torch
+if TYPE_CHECKING:
+    import torch
+# torch is imported where a checkpoint is written or read: the sweep's driver
+# asks only :func:`latest`, and it does not load torch.
 
 SUFFIX = ".pt"
 _NAME = re.compile(r"\.u(\d{6,})\.pt$")
@@ -49,6 +52,8 @@ def load_plain(path: str | Path) -> Any:
     dicts). Raises :class:`CheckpointError` (one line) for a file that holds
     anything else, such as a pickled object whose loading would run code, or
     that is not a torch file at all."""
+    import torch
+
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as e:
@@ -93,6 +98,8 @@ def write_atomic(obj: Any, path: Path) -> None:
     """torch.save ``obj`` to ``path`` so that a kill at any moment leaves
     either the old file or the whole new one: temporary file, fsync, rename,
     fsync of the folder. Never follows a symlink at ``path``."""
+    import torch
+
     tmp = path.with_name(path.name + ".partial")
     tmp.unlink(missing_ok=True)
     fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o644)

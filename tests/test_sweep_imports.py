@@ -32,7 +32,7 @@ def test_no_import_circles_in_sweep():
 
 LAYERS = [
     ("sweep.__main__",),
-    ("sweep.grid", "sweep.search"),                    # the modes
+    ("sweep.grid", "sweep.search", "sweep.verify"),    # the modes
     ("sweep.session", "sweep.dispatch"),
     ("sweep.executors", "sweep.ledger", "sweep.snapshot"),
     ("sweep.plan", "sweep.worker", "sweep.lock"),
