@@ -104,12 +104,13 @@ def test_submitit_attempt_past_the_time_limit_is_timed_out_as_on_the_other_execu
     path as subprocesses here): the same ledger outcome as the local pool and
     Ray, timed_out, then the retry completes. The limit counts from the job's
     start, which includes a fresh interpreter's imports (~2 s on an idle
-    machine, past 15 s beside two training processes at nice 5): 1 min is
-    generous for them and far below the 600 s hang."""
+    machine, past 15 s beside two training processes at nice 5): 0.5 min is
+    generous for them, far below the 600 s hang, and below submitit's own
+    limit (the minutes rounded up, 1), which must not fire first."""
     rows = _fault_once(tmp_path, "hang_once", ["executor=slurm", "executor.cluster=local", "executor.workers=2",
-                                               "executor.timeout_min=1"])
+                                               "executor.timeout_min=0.5"])
     assert [(a, o) for a, o, _ in rows] == [(1, "timed_out"), (2, "ok")]
-    assert "executor.timeout_min=1" in rows[0][2]
+    assert "executor.timeout_min=0.5" in rows[0][2]
 
 
 @pytest.mark.slow  # >= 1 min by construction (the limit); the local executor's twin runs by default
