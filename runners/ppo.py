@@ -588,7 +588,7 @@ def train(agent: PPO, env, on_update: Callable[[int, dict], None] | None = None,
             on_update(u + 1, row)
         if not bool(agent.active.any()):
             break
-        if resume is not None and u + 1 < cfg.updates and resume.due(u + 1) and getattr(env, "resumable", True):
+        if resume is not None and u + 1 < cfg.updates and resume.due(u + 1) and env.resumable:
             resume.save(u + 1, {"agent": agent.training_state(), "env": env.state_dict(),
                                 "obs": obs.clone(), "state": state.clone(),
                                 "tracker": {"ret": tracker.ret.clone(), "length": tracker.length.clone()},

@@ -26,6 +26,7 @@ import glob
 import os
 import pickle
 import re
+import signal
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable
@@ -38,8 +39,7 @@ if TYPE_CHECKING:
 SUFFIX = ".pt"
 _NAME = re.compile(r"\.u(\d{6,})\.pt$")
 FAILPOINT_ENV = "SWEEP_FAILPOINT"
-"""Crash tests: ``resume-writing`` kills the process halfway through a
-checkpoint's write, ``resume-written`` right after its rename."""
+"""Crash tests (:func:`failpoint`): its value names the point where the process kills itself."""
 
 
 class CheckpointError(ValueError):
@@ -70,9 +70,15 @@ def _first_line(e: BaseException) -> str:
     return lines[0][:200] if lines else type(e).__name__
 
 
-def _failpoint(name: str) -> None:
+def failpoint(name: str) -> None:
+    """Crash-test hook: with ``SWEEP_FAILPOINT=name`` in the environment this
+    process kills itself here with SIGKILL, as a power cut or the OOM killer
+    would. Points: ``resume-writing`` (halfway through a mid-run checkpoint's
+    write), ``resume-written`` (right after its rename; tests/test_resume.py);
+    ``ledger-created``, ``schema-written`` and ``snapshot-copied`` (sweep/ledger.py,
+    sweep/snapshot.py; tests/test_sweep_crash.py)."""
     if os.environ.get(FAILPOINT_ENV) == name:
-        os.kill(os.getpid(), 9)
+        os.kill(os.getpid(), signal.SIGKILL)
 
 
 def checkpoints(prefix: str | Path) -> list[tuple[int, Path]]:
@@ -109,7 +115,7 @@ def write_atomic(obj: Any, path: Path) -> None:
         if os.environ.get(FAILPOINT_ENV) == "resume-writing":
             f.truncate(f.tell() // 2)  # half a file on disk, as a power cut would leave
             os.fsync(f.fileno())
-            _failpoint("resume-writing")
+            failpoint("resume-writing")
         os.fsync(f.fileno())
     os.replace(tmp, path)
     dir_fd = os.open(path.parent, os.O_RDONLY)
@@ -163,7 +169,7 @@ class MidRunCheckpoints:
         path = self.prefix.with_name(f"{self.prefix.name}.u{update:06d}{SUFFIX}")
         seconds = self.prior_seconds + self.clock() - self.started
         write_atomic({**state, "update": update, "train_seconds": seconds}, path)
-        _failpoint("resume-written")
+        failpoint("resume-written")
         for u, old in checkpoints(self.prefix):
             if u != update:
                 old.unlink(missing_ok=True)

@@ -55,6 +55,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+from pathlib import Path
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -65,6 +66,7 @@ from torch import nn
 from .networks import LIF, MemberModel, StackedLinear, check_topology
 from .optim import MemberAdam
 from .record import RunRecord, finite_or_none, member_records
+from .resume import write_atomic
 from .rng import Stream, member_generators
 from .spec import RunSpec, SNNConfig, check_ranges, dataclass_from_dict, within
 from .timing import synchronize
@@ -366,7 +368,8 @@ def train(spec: RunSpec, on_update: Callable[[int, dict], None] | None = None) -
             break
 
     if spec.checkpoint:
-        torch.save({"spec": spec.to_dict(), "model": model.state_dict()}, spec.checkpoint)
+        # Atomic, and never through a symlink planted at the path, as the RL trainer's.
+        write_atomic({"spec": spec.to_dict(), "model": model.state_dict()}, Path(spec.checkpoint))
 
     decays, widths = model.decays(), model.widths()
     metrics: list[dict[str, Any]] = []

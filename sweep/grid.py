@@ -7,7 +7,6 @@ import sys
 import time
 from pathlib import Path
 
-from runners import numerics
 from sweep import session
 from sweep.config import SweepConfig, arm_changes
 from sweep.dispatch import Feed, dispatch
@@ -41,7 +40,6 @@ def _run(s: session.Session, runs: list[Run]) -> int:
              sum(len(j.member_seeds) for j in jobs), len(jobs), seeds_per_job(cfg))
     if cfg.checkpoints:
         (s.sweep_dir / "checkpoints").mkdir(exist_ok=True)
-    log.info("%s", numerics.summary())
 
     progress = Progress(len(runs), before, enabled=cfg.progress)
     stopped = dispatch(cfg, ledger, Feed(jobs), s.sweep_dir, progress) if jobs else None

@@ -19,14 +19,13 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import signal
 import sqlite3
 from pathlib import Path
 from typing import Any, Iterable
 from urllib.parse import quote
 
 from runners.record import RECORD_FIELDS
+from runners.resume import failpoint  # crash tests: ledger-created, schema-written, snapshot-copied
 from sweep.outcome import Outcome
 from sweep.plan import Job, Run
 
@@ -92,18 +91,6 @@ TRIAL_COLUMNS = ("study", "number", "job_id", "state", "value", "params", "distr
 
 FINISHED = ("ok", "diverged")
 """Run statuses that are results: a resumed sweep skips these runs."""
-
-
-FAILPOINT_ENV = "SWEEP_FAILPOINT"
-
-
-def failpoint(name: str) -> None:
-    """Crash-test hook: with ``SWEEP_FAILPOINT=name`` in the environment this
-    process kills itself here with SIGKILL, as a power cut or the OOM killer
-    would (tests/test_sweep_crash.py). Points: ledger-created, schema-written,
-    snapshot-copied."""
-    if os.environ.get(FAILPOINT_ENV) == name:
-        os.kill(os.getpid(), signal.SIGKILL)
 
 
 def sqlite_uri(path: Path, readonly: bool = False) -> str:

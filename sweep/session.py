@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterator
 
+from runners import numerics
 from sweep import provenance
 from sweep.config import ConfigError, SweepConfig, cores, resolve_runner
 from sweep.dispatch import INTERRUPTED
@@ -33,6 +34,7 @@ from sweep.plan import settings, settings_diff
 log = logging.getLogger("sweep")
 
 LOG_FILE = "sweep.log"
+"""Every line the sweep logs, in the sweep folder."""
 WRITTEN = (LOG_FILE, FILENAME, FILENAME + "-wal", FILENAME + "-shm", FILENAME + "-journal", "checkpoints",
            "resume", "submitit", "figures", "tables", "report.html", "report.md", "optuna.journal")
 """What a sweep (and its report) writes in its folder: none of it may be a symbolic link."""
@@ -49,7 +51,6 @@ def refuse_links(sweep_dir: Path) -> None:
     if link is not None:
         raise ConfigError(f"results_dir: {link} is a symbolic link (to {os.readlink(link)}); the sweep "
                           "writes there and would write through it: remove the link")
-"""Every line the sweep logs, in the sweep folder."""
 
 
 @dataclass
@@ -72,6 +73,7 @@ class Session:
         interrupted = ledger.close_interrupted(t0)
         if interrupted:
             log.info("resume: %d attempt(s) were in flight when the last driver stopped", interrupted)
+        log.info("%s", numerics.summary())
         write_meta(ledger, cfg, argv, t0)
         return cls(cfg, sweep_dir, ledger, t0)
 

@@ -20,7 +20,6 @@ another machine and is reported, not failed.
 from __future__ import annotations
 
 import json
-import logging
 import math
 import random
 import sqlite3
@@ -36,8 +35,7 @@ from sweep.dispatch import Feed, dispatch
 from sweep.ledger import FILENAME, Ledger, NotALedger, existing
 from sweep.plan import Job
 from sweep.progress import Progress
-
-log = logging.getLogger("sweep")
+from sweep.session import LOG_FILE, log_to
 
 USAGE = ("usage: python -m sweep verify RESULTS_DIR [--runs N | --run ID ...] [--seed S] [--workers W] "
          "[--out DIR] [--any-commit]")
@@ -212,7 +210,7 @@ def main(argv: list[str]) -> int:
     for rec in chosen:
         new = fresh.get(rec.run_id)
         if new is None:
-            print(f"  {rec.run_id}: no result (see {out / 'sweep.log'})")
+            print(f"  {rec.run_id}: no result (see {out / LOG_FILE})")
             failed += 1
             continue
         moved = compare(rec, new)
@@ -236,27 +234,22 @@ def retrain(chosen: list[Recorded], meta: dict, out: Path, workers: int) -> dict
     config = meta.get("config") or {}
     ledger = Ledger(out / FILENAME)
     try:
-        _setup_logging(out)
-        runs = [r for job in jobs.values() for r in job.runs]
-        ledger.sync(runs, list(jobs.values()))
-        progress = Progress(len(runs), ledger.counts([r.run_id for r in runs]))
-        for threads, group in sorted(by_threads.items()):
-            cfg = SweepConfig(name="verify", results_dir=str(out), runner=config.get("runner", "runners:run_group"),
-                              device=str(group[0].spec.get("device") or "cpu"), max_attempts=1, progress=True,
-                              resume_every_min=0)
-            cfg.executor.workers, cfg.executor.threads_per_worker = workers, threads
-            if dispatch(cfg, ledger, Feed(group), out, progress) is not None:
+        with log_to(out / LOG_FILE):
+            runs = [r for job in jobs.values() for r in job.runs]
+            ledger.sync(runs, list(jobs.values()))
+            progress = Progress(len(runs), ledger.counts([r.run_id for r in runs]))
+            try:
+                for threads, group in sorted(by_threads.items()):
+                    cfg = SweepConfig(name="verify", results_dir=str(out),
+                                      runner=config.get("runner", "runners:run_group"),
+                                      device=str(group[0].spec.get("device") or "cpu"), max_attempts=1,
+                                      progress=True, resume_every_min=0)
+                    cfg.executor.workers, cfg.executor.threads_per_worker = workers, threads
+                    if dispatch(cfg, ledger, Feed(group), out, progress) is not None:
+                        return None
+            finally:
                 progress.close()
-                return None
-        progress.close()
     finally:
         ledger.close()
     fresh, _ = read_runs(out / FILENAME)
     return fresh
-
-
-def _setup_logging(out: Path) -> None:
-    handler = logging.FileHandler(out / "sweep.log")
-    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
-    log.addHandler(handler)
-    log.setLevel(logging.INFO)

@@ -57,6 +57,8 @@ class EnvState:
 
     STATE: tuple[str, ...] = ()
     gens: list[torch.Generator]
+    resumable: bool = True
+    """Whether :meth:`state_dict` captures everything a later step reads."""
 
     def state_dict(self) -> dict:
         out = {name: getattr(self, name).clone() for name in self.STATE}

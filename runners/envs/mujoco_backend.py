@@ -114,6 +114,8 @@ class WarpBackend:
 
     dtype = torch.float32
     resumable = False
+    NOT_RESUMABLE = ("mid-run checkpoints of backend=warp are not implemented: its solver state is not "
+                     "captured; the job restarts from update 0")
 
     def __init__(self, model: mujoco.MjModel, nsim: int, nstep: int, warp_device: str,
                  nconmax: int | None = None, njmax: int | None = None):
@@ -143,11 +145,10 @@ class WarpBackend:
         self._graph = None
 
     def state_dict(self) -> dict:
-        raise NotImplementedError("mid-run checkpoints of backend=warp are not implemented: "
-                                  "its solver state is not captured; the job restarts from update 0")
+        raise NotImplementedError(self.NOT_RESUMABLE)
 
     def load_state_dict(self, state: dict) -> None:
-        self.state_dict()
+        raise NotImplementedError(self.NOT_RESUMABLE)
 
     def _substeps(self) -> None:
         for _ in range(self.nstep):
