@@ -422,14 +422,16 @@ def main() -> int:
     if results:
         cart = [(results[c]["total"] / floor(c)["total"], c) for c in results if parse(c)[0] == "cartpole"]
         ant = [(results[c]["total"] / floor(c)["total"], c) for c in results if parse(c)[0] == "ant"]
-        load = os.getloadavg()[0]
+        # This process is one runnable task: above 1.5 something else ran beside it.
+        load = max(results[c]["load"] for c in results)
+        state = "idle apart from this benchmark" if load <= 1.5 else "not idle"
         for rows, goal, what in ((cart, GOAL_CELL, "Cartpole"), (ant, GOAL_ANT, "Ant")):
             if rows:
                 met = sum(r <= goal for r, _ in rows)
                 best, worst_ = min(rows), max(rows)
                 print(f"ratio measured/floor, {what} cells measured here: {best[0]:.2f}x ({label(best[1])}) to "
                       f"{worst_[0]:.2f}x ({label(worst_[1])}); {met} of {len(rows)} within the goal {goal}x "
-                      f"(load {load:.1f}, not idle)")
+                      f"(load up to {load:.1f}, {state})")
     for name, rows in speedups.items():
         if rows:
             best = max(rows, key=lambda r: r[1])

@@ -5,12 +5,15 @@ fresh ``mmap`` and unmaps it on free, so a tensor that size is page-faulted
 in, zeroed by the kernel, at every step that makes it. The wide Cartpole cells
 ([2048]: [8192, 2048] float32 activations and gradients, 64 MB each) spend
 much of an update doing that (bench/bench_roofline.py measures it). With
-``SWEEP_KEEP_FREED_MEMORY=1`` importing ``runners`` tells glibc (``mallopt``)
-to take every block from its heap and never trim it, so freed pages are
-reused. What is computed is unchanged: torch aligns its CPU buffers to 64
-bytes either way, and MKL's pinned mode (``MKL_CBWR``, runners/numerics.py)
-does not depend on where a buffer lies. The cost is that the process keeps
-its peak memory until it exits, so it is off by default.
+:func:`keep_freed_memory` tells glibc (``mallopt``) to take every block from
+its heap and never trim it, so freed pages are reused. What is computed is
+unchanged: torch aligns its CPU buffers to 64 bytes either way, and MKL's
+pinned mode (``MKL_CBWR``, runners/numerics.py) does not depend on where a
+buffer lies. The cost is that the process keeps its peak memory until it
+exits. A sweep's job processes do it by default (``executor.keep_freed_memory``,
+applied by sweep/worker.py); any other process that imports ``runners``
+(``python -m runners``, a benchmark, a notebook) does it with
+``SWEEP_KEEP_FREED_MEMORY=1``.
 """
 from __future__ import annotations
 

@@ -31,13 +31,6 @@ import textwrap
 # Workers inherit this: OpenMP threads that spin-wait on shared cores slow
 # torch and MuJoCo's batch threads by ~30% and swing timings (docs/executors.md#threads-and-timing-on-shared-cores).
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-# And these (read by glibc when a worker starts): keep freed tensor memory in
-# the heap instead of returning every large block to the kernel, which then
-# page-faults it back in zeroed at the next allocation. Measured on the
-# Cartpole ANN [512]*4: 166k page faults and 8% of the CPU time per update
-# spent in the kernel, none with these. Results are unchanged.
-os.environ.setdefault("MALLOC_MMAP_THRESHOLD_", str(4 << 30))
-os.environ.setdefault("MALLOC_TRIM_THRESHOLD_", str(4 << 30))
 
 
 UNSUPPORTED = {

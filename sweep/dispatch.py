@@ -153,6 +153,7 @@ class _Loop:
                                 resume_every_updates=self.cfg.resume_every_updates)
             resumed_from = latest_checkpoint(prefix)
         attempt.compile_cache = compile_cache(self.cfg)
+        attempt.keep_freed_memory = self.cfg.executor.keep_freed_memory
         if self.cfg.trackers:
             attempt.trackers = list(self.cfg.trackers)
             attempt.tracking = {"folder": str(self.folder.root / TRACKING_DIR), "run_ids": [r.run_id for r in job.runs],

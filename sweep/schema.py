@@ -161,6 +161,14 @@ class ExecutorConfig:
     submitit requeues it. Longer than one update of the slowest cell."""
     slurm: dict[str, Any] = field(default_factory=dict)
     """slurm: extra submitit parameters, passed as slurm_KEY=VALUE."""
+    keep_freed_memory: bool = True
+    """Every job's process keeps the memory it frees instead of handing large
+    blocks back to the kernel (glibc ``mallopt``, runners/memory.py), so a big
+    activation is not page-faulted in afresh, zeroed, at every step: Cartpole
+    ANN [512]*4 spent 8% of an update's CPU time in 166k page faults, the wide
+    cells' updates run up to 2x faster (bench/bench_roofline.py), and the bits
+    are the same. A worker then holds the peak memory of the biggest job it
+    ran until it exits; false for glibc's defaults."""
     poll_seconds: float = within(0, 3600, default=0.0)
     """How often the driver polls for finished jobs; 0 = executor default."""
 

@@ -49,6 +49,8 @@ class Attempt:
     """The ``trackers`` setting: factories of live-curve trackers (sweep/trackers.py)."""
     tracking: dict[str, Any] | None = None
     """What the trackers are built with: folder, run_ids (member order), start (the update resumed from)."""
+    keep_freed_memory: bool = False
+    """The ``executor.keep_freed_memory`` setting: glibc keeps freed memory in this process from the job on."""
 
 
 class Stop(Exception):
@@ -64,8 +66,11 @@ def execute(task: Attempt, on_update: Callable | None = None,
     ``on_start`` is called once the runner is imported and about to run: the
     moment from which ``executor.timeout_min`` counts (a cold worker's imports
     are not the job's time)."""
-    from runners import numerics
+    from runners import memory, numerics
     from runners.spec import RunSpec
+
+    if task.keep_freed_memory:  # for this job's allocations and every later one of the process
+        memory.keep_freed_memory()
 
     if task.compile_cache:  # read by inductor at its first compile, so before the runner
         os.environ["TORCHINDUCTOR_CACHE_DIR"] = task.compile_cache

@@ -87,6 +87,29 @@ def _selected(spec) -> bool:
         opts.get("fail_width", spec.topology[0]))
 
 
+def heap_probe(spec, on_update=None):
+    """fake, with ``metrics.mmapped_bytes``: how much more glibc mapped apart
+    from its heap (``mallinfo2().hblkhd``) for a fresh 64 MB block (nothing
+    when freed memory is kept, executor.keep_freed_memory)."""
+
+    class MallInfo2(ctypes.Structure):
+        _fields_ = [(name, ctypes.c_size_t) for name in
+                    ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks", "fsmblks", "uordblks",
+                     "fordblks", "keepcost")]
+
+    libc = ctypes.CDLL("libc.so.6")
+    libc.mallinfo2.restype = MallInfo2
+    libc.malloc.restype = ctypes.c_void_p
+    before = libc.mallinfo2().hblkhd
+    block = libc.malloc(64 << 20)
+    mapped = libc.mallinfo2().hblkhd - before
+    libc.free(ctypes.c_void_p(block))
+    records = fake(spec, on_update)
+    for r in records:
+        r["metrics"]["mmapped_bytes"] = mapped
+    return records
+
+
 def _record(spec, seed: int, status: str) -> dict:
     return {"seed": seed, "status": status, "reason": "non-finite loss" if status == "diverged" else None,
             "eval_return": 100.0 + seed, "eval_return_best": None, "eval_loss": None, "train_seconds": 0.01,

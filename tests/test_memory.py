@@ -43,3 +43,29 @@ def test_training_is_bit_identical_with_memory_kept():
     default, kept = _run("0"), _run("1")
     assert len(default["policy_loss"]) == 2  # both runs trained their two updates
     assert json.dumps(default, sort_keys=True) == json.dumps(kept, sort_keys=True)
+
+
+GLIBC = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
+
+
+@pytest.mark.integration
+@pytest.mark.skipif(not GLIBC, reason="mallopt and mallinfo2 are glibc's")
+@pytest.mark.parametrize("keep", [True, False])
+def test_sweep_workers_keep_freed_memory_as_configured(tmp_path, keep):
+    """A real worker process: with executor.keep_freed_memory (the default) a
+    64 MB block comes from the heap, without it glibc maps it apart."""
+    import sqlite3
+
+    from sweep.__main__ import main
+
+    folder = tmp_path / "sweep"
+    assert main(["+experiment=smoke", "grid.topologies=[[4]]", "seeds=1", "report=false", "executor.workers=1",
+                 f"results_dir={folder}", "runner=tests.sweep_runners:heap_probe",
+                 *([] if keep else ["executor.keep_freed_memory=false"])]) == 0
+    con = sqlite3.connect(folder / "ledger.sqlite")
+    try:
+        mapped = [json.loads(m)["mmapped_bytes"] for (m,) in con.execute("SELECT metrics FROM runs")]
+    finally:
+        con.close()
+    assert len(mapped) == 2  # ANN and SNN, one job each, in the same worker
+    assert all(m == 0 for m in mapped) if keep else all(m >= 64 << 20 for m in mapped)
