@@ -11,7 +11,7 @@ update, median) and then keeps training until all have reported. Scenarios:
   beside a copy of itself, beside the widest, memory-bound cell (``--wide``,
   ANN [2048]) and beside a small, overhead-bound cell (``--small``, ANN [8]),
   each unpinned (the kernel's scheduler places them) and pinned (one process
-  per core, ``os.sched_setaffinity``, what ``executor.pin_workers`` does);
+  per core, ``os.sched_setaffinity``, as a pinned worker would be);
 - **threads**: one process with 2 threads against two processes with one,
   for the big cell, as throughput (updates per second of the machine);
 - **glibc's default allocator**: every row above keeps freed memory, as a
