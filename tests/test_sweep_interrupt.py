@@ -24,8 +24,11 @@ def test_ctrl_c_says_rerun_to_resume_and_records_interrupted(tmp_path, when):
     args = [sys.executable, "-m", "sweep", "+experiment=smoke", "grid.topologies=[[4]]", "seeds=2", "report=false",
             "executor.workers=2", "runner=tests.sweep_runners:fake", "+task.options.sleep=60", "progress=false",
             f"results_dir={folder}"]
+    # A suite started in the background (`nohup ... &`) inherits SIGINT ignored, and so would the driver,
+    # which a terminal's Ctrl-C then could not reach: give it the disposition a terminal's process has.
     driver = subprocess.Popen(args, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, start_new_session=True,
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     ledger = folder / "ledger.sqlite"
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and driver.poll() is None:
