@@ -26,11 +26,13 @@ at conf/ppo/ant.yaml's), one member, one thread:
   ``train_seconds``, the median and the best run of each cell, x 20 seeds)
   against the sum of the floors (goal 1.3x).
 - **Peers in the same run**, on the measured cells: ``ppo.reordered_head_grad``
-  (the heads' weight gradient as (g^T x)^T), ``ppo.compiled_elu`` (ANN cells),
-  and glibc keeping freed memory instead of returning every large block to
-  the kernel (runners/memory.py, ``SWEEP_KEEP_FREED_MEMORY=1``: a big tensor
-  is not page-faulted in afresh at every step; arithmetic unchanged),
-  measured last since it cannot be undone in the process.
+  (the heads' weight gradient as (g^T x)^T) and ``ppo.compiled_elu`` (ANN cells).
+- **The allocator.** Every column keeps freed memory, as a sweep's job does
+  (``executor.keep_freed_memory``, runners/memory.py), so "measured" is what a
+  sweep gets. With ``SWEEP_KEEP_FREED_MEMORY=0`` the columns use glibc's
+  default allocator instead (every large tensor page-faulted in afresh), and
+  kept memory is measured last as a peer, since it cannot be undone in the
+  process.
 
 Timings on shared cores are inflated by what else runs (the load is printed
 beside every row); the ratios within one run are the point. The ledger's run
@@ -49,6 +51,7 @@ from __future__ import annotations
 import os
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch loads OpenMP
+os.environ.setdefault("SWEEP_KEEP_FREED_MEMORY", "1")  # as in a sweep's jobs; read when runners is imported
 
 import argparse  # noqa: E402
 import sqlite3  # noqa: E402
@@ -297,8 +300,8 @@ def main() -> int:
     measured_cells = args.cells or (QUICK_CELLS if args.quick else all_cart + [f"ant:{c}" for c in ANT_CELLS])
     print(machine_line(1), f"OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}")
     if os.environ.get(KEEP_ENV) == "1":  # applied when runners was imported; cannot be undone
-        print(f"{KEEP_ENV}=1: freed memory kept from the start, so every column measures that; "
-              "the allocator peer is skipped")
+        print(f"{KEEP_ENV}=1: freed memory kept from the start, as in a sweep's jobs, so every column measures "
+              f"that; {KEEP_ENV}=0 measures glibc's default allocator, with kept memory as a peer")
         args.no_memory_peer = True
     if base:
         print(f"ppo settings of every measured column: {base}")
