@@ -91,6 +91,9 @@ def _precheck(overrides: list[str]) -> dict[str, str]:
             _check_key(key)
         if o.is_sweep_override():  # only -m makes an axis, and sweep/__main__.py takes those out first
             _refuse_sweep(o, group)
+        if key == "task" and o.is_delete():  # the run names, PPO settings and nets all come from the task
+            raise ConfigError(f"task: '{o.input_line}' removes the task, and a sweep trains one; "
+                              f"allowed: {', '.join(options(key))} (task=NAME)")
         if group and not o.is_delete():
             if key == "experiment" and not experiment_added:
                 raise ConfigError(f"experiment: '{o.input_line}' replaces an experiment, but conf/config.yaml "

@@ -256,6 +256,7 @@ def test_help_lists_every_experiment_and_group_option(capsys):
     (["+experiment=smoke", "seeds=1,2"], "seeds: 1,2 is several values; allowed: one value"),
     (["+experiment=smoke", "snn.decay=interval(0,1)"], "snn.decay: interval(0,1) is a sweep; allowed: one value"),
     (["+experiment=smoke", "task=glob(*)"], "task: glob(*) is a sweep; allowed: one task per sweep"),
+    (["+experiment=smoke", "~task"], "task: '~task' removes the task, and a sweep trains one; allowed: ant, "),
 ])
 def test_hydra_flags_work_or_are_one_line_with_the_alternative(argv, says, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
