@@ -184,7 +184,7 @@ def _axes(argv: list[str], multirun: bool) -> tuple[list[str], dict[str, list[st
 def _typed_axes(argv: list[str], axes: dict[str, list[str]]) -> dict[str, list]:
     """The axis values as the config types them, each checked as a plain
     override first (its key, type and range)."""
-    from sweep.compose import load
+    from sweep.compose import load_each
     from sweep.schema import AXIS_SECTIONS, ConfigError
 
     typed: dict[str, list] = {}
@@ -194,8 +194,7 @@ def _typed_axes(argv: list[str], axes: dict[str, list[str]]) -> dict[str, list]:
                               f"{', '.join(s + '.' for s in AXIS_SECTIONS)} (grid.nets and grid.topologies "
                               "already take lists: grid.nets='[ann,snn]')")
         typed[key] = []
-        for value in values:
-            cfg = load([*argv, f"{key}={value}"])  # ConfigError names the key and what is allowed
+        for cfg in load_each(argv, key, values):  # ConfigError names the key and what is allowed
             node = dataclasses.asdict(cfg)
             for part in key.split("."):
                 node = node[part]

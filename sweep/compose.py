@@ -41,7 +41,33 @@ def compose(overrides: list[str]) -> DictConfig:
 
 def load(overrides: list[str]) -> SweepConfig:
     """Compose and validate: the typed config, or ConfigError."""
-    cfg = compose(overrides)
+    return _typed(compose(overrides))
+
+
+def load_each(overrides: list[str], key: str, values: list[str]) -> list[SweepConfig]:
+    """``[load([*overrides, f"{key}={v}"]) for v in values]``, composing once:
+    each value, parsed as Hydra parses an override, is set on a copy of the
+    composed config. A value that does not go in that way (a wrong type, an
+    unknown key) or does not validate is loaded in full, which raises the same
+    ConfigError a plain override would."""
+    import copy
+
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    base, parser, out = compose(overrides), OverridesParser.create(), []
+    for value in values:
+        try:
+            (override,) = parser.parse_overrides(overrides=[f"{key}={value}"])
+            cfg = copy.deepcopy(base)
+            OmegaConf.update(cfg, key, override.value(), merge=False)
+            out.append(_typed(cfg))
+        except Exception:
+            out.append(load([*overrides, f"{key}={value}"]))
+    return out
+
+
+def _typed(cfg: DictConfig) -> SweepConfig:
+    """The composed config as the schema's dataclasses, with the registry's nets, validated."""
     try:  # interpolations resolved, a missing mandatory value named
         obj = OmegaConf.to_object(cfg)
     except Exception as e:

@@ -353,3 +353,19 @@ def test_each_task_trains_the_nets_its_registry_entry_declares():
         assert "nets" not in (CONF_DIR / "task" / f"{name}.yaml").read_text()
         grid = [f"grid.nets=[{REGISTRY[name].nets[0]}]"]
         assert load([f"task={name}", *grid]).task.nets == list(REGISTRY[name].nets)
+
+
+@pytest.mark.parametrize("key, values", [
+    ("snn.decay", ["0.1", "0.5"]),
+    ("snn.surrogate", ["sigmoid", "gaussian", "rectangular"]),
+    ("ppo.updates", ["2", "3"]),
+    ("ppo.compile", ["true", "false"]),
+    ("ppo.learning_rate", ["1e-4", "3.0e-3"]),
+])
+def test_axis_values_composed_once_equal_a_full_load_of_each(key, values):
+    """load_each composes the sweep once and sets each value on a copy: the
+    configs are the ones a plain override of that value gives."""
+    from sweep.compose import load, load_each
+
+    base = ["+experiment=smoke", "seeds=2"]
+    assert load_each(base, key, values) == [load([*base, f"{key}={v}"]) for v in values]
