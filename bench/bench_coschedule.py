@@ -44,20 +44,16 @@ from pathlib import Path  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-KEEP_ENV = "SWEEP_KEEP_FREED_MEMORY"  # runners.memory.KEEP_ENV; read in the child, which imports runners
+KEEP_ENV = "SWEEP_KEEP_FREED_MEMORY"  # runners.memory.KEEP_ENV: this parent never imports runners (and torch)
 
 
 def child(cell: str, updates: int, threads: int) -> int:
     """One process of a scenario: warm up, say READY, wait for GO, time, report, keep training."""
-    import torch
-
     from bench.bench_roofline import Job
     from bench.common import set_threads
 
     set_threads(threads)
     job = Job(cell)
-    if threads > 1:
-        torch.set_num_threads(threads)
     job.update()
     print("READY", flush=True)
     sys.stdin.readline()
@@ -173,10 +169,11 @@ def main() -> int:
                   f"{r['cpu']:.3f} | {slow} | {r['load']:.1f} |", flush=True)
     print()
 
+    scenarios_by = {sc.name: sc for sc in scenarios}
+
     def slowdown(name: str, i: int = 0, keep: bool = True) -> float:
         return results[name][i]["wall"] / alone[(scenarios_by[name].procs[i].cell, keep)]
 
-    scenarios_by = {sc.name: sc for sc in scenarios}
     for name, _ in partners:
         un = f"{label(big)} beside {name}, unpinned"
         print(f"ratio slowdown of {label(big)} beside {name}, unpinned: {slowdown(un):.2f}x")

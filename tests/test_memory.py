@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+GLIBC = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
 TRAIN = """
 import json
 import runners
@@ -34,8 +35,7 @@ def test_keep_freed_memory_takes_effect_on_glibc():
     code = "from runners import memory; print(memory.keep_freed_memory())"
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)},
                          capture_output=True, text=True, timeout=300, check=True)
-    expected = "True" if platform.system() == "Linux" and platform.libc_ver()[0] == "glibc" else "False"
-    assert out.stdout.strip() == expected
+    assert out.stdout.strip() == str(GLIBC)
 
 
 @pytest.mark.slow
@@ -44,8 +44,6 @@ def test_training_is_bit_identical_with_memory_kept():
     assert len(default["policy_loss"]) == 2  # both runs trained their two updates
     assert json.dumps(default, sort_keys=True) == json.dumps(kept, sort_keys=True)
 
-
-GLIBC = platform.system() == "Linux" and platform.libc_ver()[0] == "glibc"
 
 
 @pytest.mark.integration
