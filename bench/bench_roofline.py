@@ -26,7 +26,9 @@ at conf/ppo/ant.yaml's), one member, one thread:
   ``train_seconds``, the median and the best run of each cell, x 20 seeds)
   against the sum of the floors (goal 1.3x).
 - **Peers in the same run**, on the measured cells: ``ppo.reordered_head_grad``
-  (the heads' weight gradient as (g^T x)^T) and ``ppo.compiled_elu`` (ANN cells).
+  (the heads' weight gradient as (g^T x)^T), ``ppo.compiled_elu`` (ANN cells)
+  and ``ppo.fused_layer`` (one-hidden-layer ANN cells: the layer and heads as
+  one C kernel, runners/fused_layer.py), with the fused cells' measured/floor.
 - **The allocator.** Every column keeps freed memory, as a sweep's job does
   (``executor.keep_freed_memory``, runners/memory.py), so "measured" is what a
   sweep gets. With ``SWEEP_KEEP_FREED_MEMORY=0`` the columns use glibc's
@@ -350,14 +352,15 @@ def main() -> int:
 
     # Measured cells, with the peers in the same run.
     peers = [] if args.no_peers else [("reordered head grad", {"reordered_head_grad": True}),
-                                      ("compiled ELU", {"compiled_elu": True})]
+                                      ("compiled ELU", {"compiled_elu": True}),
+                                      ("fused layer", {"fused_layer": True})]
     print("| cell | GFLOP/update | ops/update | env ms | rollout ms | update ms | total ms | floor ms "
           "(FLOPs + env + ops) | measured / floor | goal | "
           + "".join(f"{name}: update ms (x) | " for name, _ in peers) + "load |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---|" + "---:|" * len(peers) + "---:|")
-    results, speedups = {}, {name: [] for name, _ in peers}
+    results, speedups, fused_ratios = {}, {name: [] for name, _ in peers}, []
     for cell in measured_cells:
-        task, net, _ = parse(cell)
+        task, net, topo = parse(cell)
         m, fl = measure(cell, args.updates, base), floor(cell)
         results[cell] = m
         ratio = m["total"] / fl["total"]
@@ -366,11 +369,13 @@ def main() -> int:
                f"| {1e3 * m['update']:.0f} | {1e3 * m['total']:.0f} | {1e3 * fl['total']:.0f} ({1e3 * fl['flops']:.0f} + "
                f"{1e3 * fl['env']:.0f} + {1e3 * fl['ops']:.0f}) | {ratio:.2f}x | {'met' if ratio <= goal else 'NOT met'} |")
         for name, extra in peers:
-            if name == "compiled ELU" and net != "ann":
+            if (name == "compiled ELU" and net != "ann") or (name == "fused layer" and (net != "ann" or len(topo) > 1)):
                 row += " - |"
                 continue
             p = measure(cell, args.updates, {**base, **extra})
             speedups[name].append((cell, m["update"] / p["update"]))
+            if name == "fused layer":
+                fused_ratios.append((cell, p["total"] / fl["total"], m["total"] / p["total"]))
             row += f" {1e3 * p['update']:.0f} ({m['update'] / p['update']:.2f}x) |"
         print(row + f" {m['load']:.1f} |", flush=True)
 
@@ -440,6 +445,9 @@ def main() -> int:
             best = max(rows, key=lambda r: r[1])
             print(f"speed-up of the update, {name} over the default, same run: "
                   f"{min(r for _, r in rows):.2f}x to {best[1]:.2f}x ({label(best[0])})")
+    for cell, ratio, whole in fused_ratios:
+        print(f"ratio measured/floor with the fused layer, {label(cell)}: {ratio:.2f}x (whole update {whole:.2f}x "
+              f"faster than the default; goal {GOAL_CELL if parse(cell)[0] == 'cartpole' else GOAL_ANT}x)")
     print(f"load(1m) at end: {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -25,7 +25,7 @@ import math
 import torch
 from torch import nn
 
-from . import dense_kernels, lif_kernel
+from . import dense_kernels, fused_layer, lif_kernel
 from .spec import SNNConfig
 from .surrogates import spike
 
@@ -127,12 +127,14 @@ class ActorCritic(MemberModel):
     """Shared trunk, actor-mean head, critic head, state-independent log-std.
 
     ``compiled_elu`` and ``reordered_head_grad`` choose the faster kernels of
-    runners/dense_kernels.py (``ppo.compiled_elu``, ``ppo.reordered_head_grad``);
-    both default to the paths every recorded run used.
+    runners/dense_kernels.py (``ppo.compiled_elu``, ``ppo.reordered_head_grad``),
+    ``fused_layer`` the one-kernel ANN of runners/fused_layer.py
+    (``ppo.fused_layer``); all default to the paths every recorded run used.
     """
 
     compiled_elu: bool = False
     reordered_head_grad: bool = False
+    fused_layer: bool = False
 
     def __init__(self, members: int, obs_dim: int, act_dim: int, topology: list[int],
                  gens: list[torch.Generator]):
@@ -152,15 +154,22 @@ class ActorCritic(MemberModel):
         critic head (the two weights side by side; one product and one
         input-gradient product instead of two each).
         """
-        weight = torch.cat([self.actor.weight, self.critic.weight], dim=-1)
-        bias = torch.cat([self.actor.bias, self.critic.bias], dim=-1)
+        weight, bias = self.head_params()
         return dense_kernels.affine(bias, x, weight, reordered=self.reordered_head_grad)
+
+    def head_params(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The heads side by side: weight [K, H, A + 1], bias [K, 1, A + 1]."""
+        return (torch.cat([self.actor.weight, self.critic.weight], dim=-1),
+                torch.cat([self.actor.bias, self.critic.bias], dim=-1))
 
 
 class ANN(ActorCritic):
     """Linear + ELU hidden layers, linear heads. Carries no state."""
 
     def forward(self, obs: torch.Tensor, state: torch.Tensor, need_state: bool = True):
+        if self.fused_layer and len(self.trunk) == 1 and obs.device.type == "cpu":
+            out = fused_layer.layer(obs, self.trunk[0].weight, self.trunk[0].bias, *self.head_params())
+            return out[..., :self.act_dim], out[..., self.act_dim], state if need_state else None
         x = obs
         for layer in self.trunk:
             # In place on the fresh affine output: no second [K, B, H] buffer,

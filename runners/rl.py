@@ -36,6 +36,7 @@ def build_agent(spec: RunSpec, env_obs_dim: int, env_act_dim: int, device: torch
                         member_generators(spec.member_seeds, "cpu", salt=Stream.INIT), spec.snn, spec.popsan).to(device)
     if isinstance(model, ActorCritic):  # its kernel choices (runners/dense_kernels.py)
         model.compiled_elu, model.reordered_head_grad = spec.ppo.compiled_elu, spec.ppo.reordered_head_grad
+        model.fused_layer = spec.ppo.fused_layer
     shuffle = member_generators(spec.member_seeds, "cpu", salt=Stream.SHUFFLE) if spec.ppo.shuffle else None
     return PPO(model, spec.ppo, env_obs_dim, device, member_generators(spec.member_seeds, device, salt=Stream.ACTIONS),
                shuffle_gens=shuffle)

@@ -175,6 +175,15 @@ class PPOConfig:
     x^T g (runners/dense_kernels.py): the same bits for a one-action head
     (Cartpole), possibly not with more actions (Ant), so off by default;
     several times faster for the wide single-layer cells."""
+    fused_layer: bool = False
+    """ANNs with one hidden layer on the CPU: the layer, its ELU and the heads,
+    forward and weight gradient, as one C kernel built with the system's
+    compiler (runners/fused_layer.py) that never writes a [batch, width]
+    tensor. Within float32 rounding of ATen's path (its own exp and summation
+    order) but not the same bits, so off by default; several times faster per
+    update for Cartpole's wide single-layer cells, slower where the inputs are
+    many (the Ant's 60), ignored for deeper ANNs, SNNs and GPU runs
+    (bench/bench_roofline.py)."""
 
 
 @dataclass

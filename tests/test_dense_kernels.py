@@ -81,7 +81,7 @@ def test_defaults_are_the_recorded_paths():
     spec = RunSpec(task="cartpole", net="ann", topology=[32, 32], member_seeds=[0])
     agent = build_agent(spec, 4, 1, torch.device("cpu"))
     model = agent.model
-    assert not model.compiled_elu and not model.reordered_head_grad
+    assert not model.compiled_elu and not model.reordered_head_grad and not model.fused_layer
     obs = torch.randn(1, 256, 4, generator=torch.Generator().manual_seed(1))
     x = obs
     for layer in model.trunk:
@@ -94,9 +94,9 @@ def test_defaults_are_the_recorded_paths():
 
 def test_settings_reach_the_model():
     spec = RunSpec.from_dict({"task": "cartpole", "net": "snn", "topology": [8], "member_seeds": [0],
-                              "ppo": {"compiled_elu": True, "reordered_head_grad": True}})
+                              "ppo": {"compiled_elu": True, "reordered_head_grad": True, "fused_layer": True}})
     model = build_agent(spec, 4, 1, torch.device("cpu")).model
-    assert model.compiled_elu and model.reordered_head_grad
+    assert model.compiled_elu and model.reordered_head_grad and model.fused_layer
 
 
 @pytest.mark.skipif(not lif_kernel.available("cpu"), reason="torch.compile has no working compiler here")

@@ -1,0 +1,225 @@
+/* One hidden ELU layer and the actor/critic heads, forward and gradient, in one pass.
+
+   out = b2 + elu(b1 + x W1) W2 for each of K stacked members, where
+     x   [K, B, D]  (the observation: no gradient is formed for it)
+     W1  [K, D, H], b1 [K, H]     the hidden layer, H a multiple of 8
+     W2t [K, O, H], b2 [K, O]     the heads, transposed so that a row is contiguous
+     out [K, B, O]
+   The backward recomputes the hidden activation instead of reading a stored
+   [K, B, H] one, so neither direction ever writes a [B, H] tensor: the
+   unfused layer makes about ten passes over such a tensor per minibatch, and
+   for a wide layer on few inputs (Cartpole's [2048]: D 4, O 2) those passes,
+   not the FLOPs, were its cost (docs/performance.md).
+
+   Written with GCC/Clang vector extensions (8 float lanes), with AVX2/FMA
+   and NEON intrinsics for the few operations the extensions lack, and
+   built (runners/fused_layer.py) with -ffp-contract=off: every product and
+   sum is rounded as written, a multiply-add is fused exactly where fma8 says
+   so (a correctly rounded fmaf on a target without one), and the one
+   reduction across lanes (hsum) has a fixed order. So the bits depend on
+   this code alone, not on the ISA or the compiler's choices. Rows are taken
+   in blocks of ROWS and the hidden units in tiles of 8 lanes, with each
+   tile's weights and gradient accumulators held in registers across a block. */
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+#if defined(__AVX2__) && defined(__FMA__)
+#include <immintrin.h>
+#elif defined(__ARM_NEON) && defined(__aarch64__)
+#include <arm_neon.h>
+#endif
+
+typedef float v8f __attribute__((vector_size(32)));
+typedef int32_t v8i __attribute__((vector_size(32)));
+
+#define ROWS 256
+#define MAX_D 512
+#define MAX_O 64
+
+static inline v8f load8(const float *p) { v8f v; memcpy(&v, p, sizeof v); return v; }
+static inline void store8(float *p, v8f v) { memcpy(p, &v, sizeof v); }
+static inline v8f splat(float a) { return (v8f){a, a, a, a, a, a, a, a}; }
+/* Lanes of a where mask is set, else of b. */
+static inline v8f select8(v8i mask, v8f a, v8f b) {
+#if defined(__AVX2__) && defined(__FMA__)
+    return (v8f)_mm256_blendv_ps((__m256)b, (__m256)a, (__m256)mask);
+#else
+    return (v8f)((mask & (v8i)a) | (~mask & (v8i)b));
+#endif
+}
+/* a * b + c with one rounding, the same in every branch. */
+static inline v8f fma8(v8f a, v8f b, v8f c) {
+#if defined(__AVX2__) && defined(__FMA__)
+    return (v8f)_mm256_fmadd_ps((__m256)a, (__m256)b, (__m256)c);
+#elif defined(__ARM_NEON) && defined(__aarch64__)
+    float32x4_t a0, a1, b0, b1, c0, c1;
+    memcpy(&a0, &a, 16); memcpy(&a1, (char *)&a + 16, 16);
+    memcpy(&b0, &b, 16); memcpy(&b1, (char *)&b + 16, 16);
+    memcpy(&c0, &c, 16); memcpy(&c1, (char *)&c + 16, 16);
+    c0 = vfmaq_f32(c0, a0, b0); c1 = vfmaq_f32(c1, a1, b1);
+    v8f r; memcpy(&r, &c0, 16); memcpy((char *)&r + 16, &c1, 16);
+    return r;
+#else
+    v8f r;
+    for (int i = 0; i < 8; ++i) r[i] = fmaf(a[i], b[i], c[i]);
+    return r;
+#endif
+}
+/* max(a, b) and min(a, b), b where a is NaN (as x86's maxps/minps). */
+static inline v8f max8(v8f a, v8f b) {
+#if defined(__AVX2__) && defined(__FMA__)
+    return (v8f)_mm256_max_ps((__m256)a, (__m256)b);
+#else
+    return select8(a > b, a, b);
+#endif
+}
+static inline v8f min8(v8f a, v8f b) {
+#if defined(__AVX2__) && defined(__FMA__)
+    return (v8f)_mm256_min_ps((__m256)a, (__m256)b);
+#else
+    return select8(a < b, a, b);
+#endif
+}
+static inline float hsum(v8f v) {
+    /* A fixed pairwise order, so the result does not depend on the vector width the compiler maps to. */
+    return ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7]));
+}
+
+/* exp(z) for z <= 0 (Cephes' expf: z = n ln2 + r, |r| <= ln2 / 2, a degree-5
+   polynomial for exp(r), then 2^n through the exponent bits); within 2 ulp. */
+static inline v8f exp_nonpos(v8f z) {
+    z = max8(z, splat(-87.33654f));
+    const v8f magic = splat(12582912.0f); /* 1.5 * 2^23: adding it rounds to an integer */
+    v8f t = fma8(z, splat(1.44269504088896341f), magic);
+    v8i n = (v8i)t - (v8i)magic;
+    v8f fn = t - magic;
+    v8f r = fma8(fn, splat(-0.693359375f), z);
+    r = fma8(fn, splat(2.12194440e-4f), r);
+    v8f p = splat(1.9875691500e-4f);
+    p = fma8(p, r, splat(1.3981999507e-3f));
+    p = fma8(p, r, splat(8.3334519073e-3f));
+    p = fma8(p, r, splat(4.1665795894e-2f));
+    p = fma8(p, r, splat(1.6666665459e-1f));
+    p = fma8(p, r, splat(5.0000001201e-1f));
+    p = fma8(p, r * r, r) + splat(1.0f);
+    v8i scale = (n + 127) << 23;
+    return p * (v8f)scale;
+}
+
+/* The hidden tile's activation h = elu(z) and its derivative dh/dz. */
+static inline v8f elu_tile(v8f z, v8f *slope) {
+    v8i pos = z > splat(0.0f);
+    v8f e = exp_nonpos(min8(z, splat(0.0f)));
+    if (slope) *slope = select8(pos, splat(1.0f), e);
+    return select8(pos, z, e - splat(1.0f));
+}
+
+static inline v8f hidden(const float *xn, const v8f *w1, v8f b1, int D) {
+    v8f z = b1;
+    for (int d = 0; d < D; ++d) z = fma8(splat(xn[d]), w1[d], z);
+    return z;
+}
+
+/* One member's forward; always inlined, so that the calls below with constant
+   D and O compile into loops unrolled over inputs and outputs. */
+static inline __attribute__((always_inline)) void forward_member(
+        int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
+        const float *W2t, const float *b2, float *out, v8f *acc) {
+    v8f w1[MAX_D], w2[MAX_O];
+    for (int n0 = 0; n0 < B; n0 += ROWS) {
+        int rows = B - n0 < ROWS ? B - n0 : ROWS;
+        memset(acc, 0, sizeof(v8f) * rows * O);
+        for (int j = 0; j < H; j += 8) {
+            for (int d = 0; d < D; ++d) w1[d] = load8(W1 + (int64_t)d * H + j);
+            for (int o = 0; o < O; ++o) w2[o] = load8(W2t + (int64_t)o * H + j);
+            v8f bj = load8(b1 + j);
+            for (int r = 0; r < rows; ++r) {
+                v8f h = elu_tile(hidden(x + (int64_t)(n0 + r) * D, w1, bj, D), 0);
+                for (int o = 0; o < O; ++o) acc[r * O + o] = fma8(h, w2[o], acc[r * O + o]);
+            }
+        }
+        for (int r = 0; r < rows; ++r)
+            for (int o = 0; o < O; ++o)
+                out[(int64_t)(n0 + r) * O + o] = hsum(acc[r * O + o]) + b2[o];
+    }
+}
+
+/* One member's weight gradients, overwritten (see fused_layer_backward). */
+static inline __attribute__((always_inline)) void backward_member(
+        int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
+        const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, float *db2) {
+    v8f w1[MAX_D], w2[MAX_O], a1[MAX_D], a2[MAX_O];
+    memset(dW1, 0, sizeof(float) * D * H);
+    memset(dW2t, 0, sizeof(float) * O * H);
+    memset(db1, 0, sizeof(float) * H);
+    for (int o = 0; o < O; ++o) {
+        double s = 0.0; /* B terms of one column: a double sum keeps it within float rounding of the exact sum */
+        for (int n = 0; n < B; ++n) s += g[(int64_t)n * O + o];
+        db2[o] = (float)s;
+    }
+    for (int n0 = 0; n0 < B; n0 += ROWS) {
+        int rows = B - n0 < ROWS ? B - n0 : ROWS;
+        for (int j = 0; j < H; j += 8) {
+            for (int d = 0; d < D; ++d) { w1[d] = load8(W1 + (int64_t)d * H + j); a1[d] = splat(0.0f); }
+            for (int o = 0; o < O; ++o) { w2[o] = load8(W2t + (int64_t)o * H + j); a2[o] = splat(0.0f); }
+            v8f bj = load8(b1 + j), ab = splat(0.0f);
+            for (int r = 0; r < rows; ++r) {
+                const float *xn = x + (int64_t)(n0 + r) * D, *gn = g + (int64_t)(n0 + r) * O;
+                v8f slope, h = elu_tile(hidden(xn, w1, bj, D), &slope);
+                v8f dh = splat(0.0f);
+                for (int o = 0; o < O; ++o) {
+                    dh = fma8(splat(gn[o]), w2[o], dh);
+                    a2[o] = fma8(splat(gn[o]), h, a2[o]);
+                }
+                v8f dz = dh * slope;
+                ab = ab + dz;
+                for (int d = 0; d < D; ++d) a1[d] = fma8(splat(xn[d]), dz, a1[d]);
+            }
+            for (int d = 0; d < D; ++d) store8(dW1 + (int64_t)d * H + j, load8(dW1 + (int64_t)d * H + j) + a1[d]);
+            for (int o = 0; o < O; ++o) store8(dW2t + (int64_t)o * H + j, load8(dW2t + (int64_t)o * H + j) + a2[o]);
+            store8(db1 + j, load8(db1 + j) + ab);
+        }
+    }
+}
+
+/* The Cartpole shape (4 observations; one action's mean and the value) gets
+   its own unrolled copy; every other shape the general loops. The arithmetic,
+   and so the bits, are the same in both. */
+#define CARTPOLE(D, O) ((D) == 4 && (O) == 2)
+
+int fused_layer_forward(int K, int B, int D, int H, int O,
+                        const float *x, const float *W1, const float *b1,
+                        const float *W2t, const float *b2, float *out) {
+    if (D > MAX_D || O > MAX_O || H % 8) return -1;
+    v8f acc[ROWS * O]; /* each row's partial head sums, one vector per output */
+    for (int k = 0; k < K; ++k) {
+        const float *xk = x + (int64_t)k * B * D, *W1k = W1 + (int64_t)k * D * H, *b1k = b1 + (int64_t)k * H;
+        const float *W2k = W2t + (int64_t)k * O * H, *b2k = b2 + (int64_t)k * O;
+        float *outk = out + (int64_t)k * B * O;
+        if (CARTPOLE(D, O))
+            forward_member(B, 4, H, 2, xk, W1k, b1k, W2k, b2k, outk, acc);
+        else
+            forward_member(B, D, H, O, xk, W1k, b1k, W2k, b2k, outk, acc);
+    }
+    return 0;
+}
+
+/* Given g = dL/dout [K, B, O], writes dL/dW1 [K, D, H], dL/db1 [K, H],
+   dL/dW2t [K, O, H] and dL/db2 [K, O] (overwritten, not accumulated). */
+int fused_layer_backward(int K, int B, int D, int H, int O,
+                         const float *x, const float *W1, const float *b1,
+                         const float *W2t, const float *g,
+                         float *dW1, float *db1, float *dW2t, float *db2) {
+    if (D > MAX_D || O > MAX_O || H % 8) return -1;
+    for (int k = 0; k < K; ++k) {
+        const float *xk = x + (int64_t)k * B * D, *gk = g + (int64_t)k * B * O;
+        const float *W1k = W1 + (int64_t)k * D * H, *W2k = W2t + (int64_t)k * O * H, *b1k = b1 + (int64_t)k * H;
+        float *dW1k = dW1 + (int64_t)k * D * H, *dW2k = dW2t + (int64_t)k * O * H;
+        float *db1k = db1 + (int64_t)k * H, *db2k = db2 + (int64_t)k * O;
+        if (CARTPOLE(D, O))
+            backward_member(B, 4, H, 2, xk, W1k, b1k, W2k, gk, dW1k, db1k, dW2k, db2k);
+        else
+            backward_member(B, D, H, O, xk, W1k, b1k, W2k, gk, dW1k, db1k, dW2k, db2k);
+    }
+    return 0;
+}

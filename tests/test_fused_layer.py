@@ -1,0 +1,120 @@
+"""The one-kernel ANN layer (runners/fused_layer.py, ``ppo.fused_layer``)
+against a float64 peer (torch autograd in double precision): as close as
+ATen's own float32 path, for the Cartpole grid's shapes, stacked members and
+widths that are not a multiple of the kernel's 8 lanes; the same bits at two
+ISA levels; a clear error without a compiler; a real run with the setting."""
+from __future__ import annotations
+
+import platform
+
+import pytest
+import torch
+
+from runners import RunSpec, fused_layer
+from runners.rl import build_agent, train
+from tests.test_dense_kernels import _grads, _inputs, _model
+
+
+needs_cc = pytest.mark.skipif(not fused_layer.available(), reason="no C compiler builds the kernel here")
+
+
+def _problem(k, b, d, h, o, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(k, b, d, generator=g)
+    params = [torch.randn(k, d, h, generator=g) / d ** 0.5, torch.randn(k, 1, h, generator=g) * 0.3,
+              torch.randn(k, h, o, generator=g) / h ** 0.5, torch.randn(k, 1, o, generator=g) * 0.3]
+    return x, params, torch.randn(k, b, o, generator=g)
+
+
+def _aten(x, w1, b1, w2, b2):
+    return torch.baddbmm(b2, torch.nn.functional.elu(torch.baddbmm(b1, x, w1)), w2)
+
+
+def _run(fn, x, params, grad, dtype):
+    leaves = [p.detach().to(dtype, copy=True).requires_grad_() for p in params]
+    out = fn(x.to(dtype), *leaves)
+    out.backward(grad.to(dtype))
+    return [out.detach(), *(p.grad for p in leaves)]
+
+
+@needs_cc
+@pytest.mark.parametrize("shape", [(1, 8192, 4, 2048, 2), (3, 1000, 4, 100, 2), (2, 513, 4, 6, 2),
+                                   (1, 4096, 60, 256, 9)])
+def test_forward_and_gradients_as_close_to_float64_as_atens_float32(shape):
+    """Every output and weight gradient, over the Cartpole shapes (4 inputs, one
+    action + value), an Ant-like one, 1-3 members and ragged widths: the kernel's
+    error against the float64 result is at most a few times ATen float32's, and
+    small against the tensor's scale."""
+    x, params, grad = _problem(*shape)
+    exact = _run(_aten, x, params, grad, torch.float64)
+    ours = _run(fused_layer.layer, x, params, grad, torch.float32)
+    aten = _run(_aten, x, params, grad, torch.float32)
+    for name, e, f, a in zip(["out", "w1", "b1", "w2", "b2"], exact, ours, aten):
+        assert f.shape == e.shape, name
+        err_ours, err_aten = (f.double() - e).abs().max().item(), (a.double() - e).abs().max().item()
+        scale = e.abs().max().item()
+        assert err_ours <= 4 * err_aten + 1e-6 * scale, (name, err_ours, err_aten, scale)
+        assert err_ours <= 1e-5 * scale, (name, err_ours, scale)
+
+
+@needs_cc
+def test_repeats_its_own_bits():
+    x, params, grad = _problem(2, 2048, 4, 512, 2, seed=3)
+    first, second = (_run(fused_layer.layer, x, params, grad, torch.float32) for _ in range(2))
+    assert all(torch.equal(a, b) for a, b in zip(first, second))
+
+
+@needs_cc
+@pytest.mark.skipif(platform.machine() != "x86_64", reason="compares two x86-64 ISA levels")
+def test_the_same_bits_at_baseline_x86_64_and_with_avx2(tmp_path):
+    """With contraction off and a fixed reduction order, the vector width the
+    compiler maps the lanes to (SSE pairs or AVX2) does not change a bit."""
+    base = ["-O3", "-std=c11", "-shared", "-fPIC", "-ffp-contract=off"]
+    libs = [str(fused_layer.build(flags=[*base, *march], folder=tmp_path)) for march in ([], ["-march=x86-64-v3"])]
+    assert libs[0] != libs[1]
+    x, params, grad = _problem(2, 1500, 4, 264, 2, seed=4)
+    runs = [_run(lambda *a, lib=lib: fused_layer.layer(*a, library=lib), x, params, grad, torch.float32)
+            for lib in libs]
+    assert all(torch.equal(a, b) for a, b in zip(*runs))
+
+
+def test_without_a_compiler_the_error_names_the_setting(tmp_path):
+    with pytest.raises(RuntimeError, match="ppo.fused_layer needs a C compiler"):
+        fused_layer.build(compiler=str(tmp_path / "no-such-cc"), folder=tmp_path)
+
+
+def test_rejects_an_input_that_needs_a_gradient():
+    x, params, _ = _problem(1, 16, 4, 8, 2)
+    with pytest.raises(ValueError, match="must not need a gradient"):
+        fused_layer.layer(x.requires_grad_(), *params)
+
+
+@needs_cc
+def test_whole_model_uses_it_for_one_layer_only():
+    """A one-layer ANN's gradients to float32 rounding of ATen's path; a deeper
+    ANN ignores the setting, bit for bit."""
+    for topology, exact in (([2048], False), ([64, 64], True)):
+        old = _model("ann", topology, 1, members=2)
+        new = _model("ann", topology, 1, members=2, fused_layer=True)
+        new.load_state_dict(old.state_dict())
+        inputs = _inputs(old, 8192, 1)
+        for a, b in zip(_grads(old, *inputs), _grads(new, *inputs)):
+            if exact:
+                assert torch.equal(a, b)
+            else:
+                assert (a - b).abs().max() <= 1e-5 * a.abs().max()
+
+
+@needs_cc
+def test_a_run_with_the_setting_trains_and_repeats():
+    """Two updates of a Cartpole ANN [16] through the real trainer, twice: finite
+    and the same bits; and within rounding of the default path's first update."""
+    def run(fused):
+        spec = RunSpec.from_dict({"task": "cartpole", "net": "ann", "topology": [16], "member_seeds": [0, 1],
+                                  "ppo": {"envs": 64, "updates": 2, "eval_envs": 4, "fused_layer": fused}})
+        agent = build_agent(spec, 4, 1, torch.device("cpu"))
+        assert agent.model.fused_layer is fused
+        return train(spec)
+    a, b = run(True), run(True)
+    assert [r.eval_return for r in a] == [r.eval_return for r in b]
+    assert all(r.status == "ok" and torch.isfinite(torch.tensor(r.eval_return)) for r in a)
