@@ -27,7 +27,7 @@ at conf/ppo/ant.yaml's), one member, one thread:
   against the sum of the floors (goal 1.3x).
 - **Peers in the same run**, on the measured cells: ``ppo.reordered_head_grad``
   (the heads' weight gradient as (g^T x)^T), ``ppo.compiled_elu`` (ANN cells)
-  and ``ppo.fused_layer`` (one-hidden-layer ANN cells: the layer and heads as
+  and ``ppo.fused_layer`` (one-hidden-layer cells: the layer and heads as
   one C kernel, runners/fused_layer.py), with the fused cells' measured/floor.
 - **The allocator.** Every column keeps freed memory, as a sweep's job does
   (``executor.keep_freed_memory``, runners/memory.py), so "measured" is what a
@@ -44,7 +44,7 @@ times are wall seconds beside another worker.
                                    [--ppo KEY=VALUE ...] [--no-peers] [--ledger PATH]
 
 ``--quick`` measures a representative subset (a small ANN, a mid SNN, a
-FLOP-bound deep ANN and the widest Cartpole cell, and the smallest Ant cell)
+FLOP-bound deep ANN and the widest Cartpole cells, and the smallest Ant cell)
 in a few minutes on an idle machine; the floors and the ledger comparison
 still cover every Cartpole cell.
 """
@@ -85,7 +85,7 @@ SEEDS_PER_CELL = 20
 GOAL_CELL, GOAL_GRID, GOAL_ANT = 1.5, 1.3, 1.3
 OBS_ACT = {"cartpole": (4, 1), "ant": (60, 8)}
 QUICK_CELLS = ["cartpole:ann:8", "cartpole:snn:64x64", "cartpole:ann:256x256x256x256", "cartpole:ann:2048",
-               "ant:ann:256"]
+               "cartpole:snn:2048", "ant:ann:256"]
 FLOP_CHECK = ["cartpole:ann:64x64", "cartpole:snn:16"]
 OP_WIDTH = 128
 """Op counts do not depend on the width once every fused-LIF threshold is
@@ -369,7 +369,7 @@ def main() -> int:
                f"| {1e3 * m['update']:.0f} | {1e3 * m['total']:.0f} | {1e3 * fl['total']:.0f} ({1e3 * fl['flops']:.0f} + "
                f"{1e3 * fl['env']:.0f} + {1e3 * fl['ops']:.0f}) | {ratio:.2f}x | {'met' if ratio <= goal else 'NOT met'} |")
         for name, extra in peers:
-            if (name == "compiled ELU" and net != "ann") or (name == "fused layer" and (net != "ann" or len(topo) > 1)):
+            if (name == "compiled ELU" and net != "ann") or (name == "fused layer" and len(topo) > 1):
                 row += " - |"
                 continue
             p = measure(cell, args.updates, {**base, **extra})

@@ -1,19 +1,25 @@
-"""One hidden ELU layer and the heads as one C kernel: the setting ``ppo.fused_layer``.
+"""One hidden layer and the heads as one C kernel: the setting ``ppo.fused_layer``.
 
-The single-hidden-layer ANN cells of the Cartpole grid (4 inputs, widths up
-to 2048, 2 head columns) spend their update in passes over [B, H]
-activations, a few FLOPs per element each: ATen's ELU, the K=4 first-layer
-product, the skinny head products and the bias sums (docs/performance.md,
-"Where the update's time goes"). fused_layer.c computes
-``b2 + elu(b1 + x W1) W2`` and its weight gradients without ever writing a
-[B, H] tensor (the backward recomputes the activation), several times faster
-for those cells (bench/bench_roofline.py, "fused layer" column).
+The single-hidden-layer cells of the Cartpole grid (4 inputs, widths up to
+2048, 2 head columns) spend their update in passes over [B, H] activations,
+a few FLOPs per element each: the K=4 first-layer product, ATen's ELU or the
+LIF tick, the skinny head products and the bias sums (docs/performance.md,
+"Where the update's time goes"). fused_layer.c computes the layer and the
+heads' product, and their weight gradients, without ever writing a [B, H]
+tensor in the update (the backward recomputes the activation):
 
-Numerics: the kernel evaluates ``exp`` with its own polynomial and sums in
-its own fixed order, so its results agree with ATen's to float32 rounding
-(tests/test_fused_layer.py: against a float64 peer, as close as ATen's own
-float32 path) but are not the same bits, hence a setting, off by default.
-Its own bits are the same on every machine: it is compiled with
+- :func:`layer`, the ANN: ``b2 + elu(b1 + x W1) W2``;
+- :func:`snn_layer`, the SNN: one LIF tick of ``b1 + x W1`` on the previous
+  membrane, and ``b2 + s W2`` of its spikes (the heads' readout membrane
+  stays in torch), for the settings :func:`snn_supported` names.
+
+Several times faster per update for those cells (bench/bench_roofline.py,
+"fused layer" column).
+
+Numerics: the kernel sums in its own fixed order and the ANN's ``exp`` is its
+own polynomial, so results agree with ATen's to float32 rounding
+(tests/test_fused_layer.py) but are not the same bits, hence a setting, off
+by default. Its own bits are the same on every machine: it is compiled with
 ``-ffp-contract=off`` and written without any reduction whose order depends
 on the vector width, so every operation rounds as written.
 
@@ -75,7 +81,7 @@ def build(compiler: str | None = None, flags: list[str] | None = None, folder: P
         # Built under a private name and renamed into place, so a job that
         # starts while another builds never loads a half-written library.
         tmp = folder / f".fused_layer-{key}.{os.getpid()}.so"
-        done = subprocess.run([*cc, *flags, "-o", str(tmp), str(SOURCE)], capture_output=True, text=True)
+        done = subprocess.run([*cc, *flags, "-o", str(tmp), str(SOURCE), "-lm"], capture_output=True, text=True)
         if done.returncode != 0:
             tmp.unlink(missing_ok=True)
             first = (done.stderr.strip().splitlines() or ["no message"])[0]
@@ -90,7 +96,11 @@ def _library(path: str | None = None) -> ctypes.CDLL:
     i, p = ctypes.c_int, ctypes.c_void_p
     lib.fused_layer_forward.argtypes = [i] * 5 + [p] * 6
     lib.fused_layer_backward.argtypes = [i] * 5 + [p] * 9
-    lib.fused_layer_forward.restype = lib.fused_layer_backward.restype = i
+    i64, f = ctypes.c_int64, ctypes.c_float
+    lib.fused_snn_forward.argtypes = [i] * 5 + [p] * 6 + [i64, i64, f, f, i, p, p, p]
+    lib.fused_snn_backward.argtypes = [i] * 5 + [p] * 5 + [i64, i64, f, f, i, i, f] + [p] * 5
+    for fn in (lib.fused_layer_forward, lib.fused_layer_backward, lib.fused_snn_forward, lib.fused_snn_backward):
+        fn.restype = i
     return lib
 
 
@@ -160,3 +170,86 @@ def layer(x: torch.Tensor, w1: torch.Tensor, b1: torch.Tensor, w2: torch.Tensor,
     if any(t.device.type != "cpu" or t.dtype != torch.float32 for t in (x, w1, b1, w2, b2)):
         raise ValueError("fused_layer: float32 CPU tensors only")
     return _FusedLayer.apply(x, w1, b1, w2, b2, library)
+
+
+SNN_SURROGATES = {"rectangular": 0, "polynomial": 1}
+"""The surrogates the SNN kernel computes (fused_layer.c's enum); the others run unfused."""
+
+
+def _snn_args(x, w1, b1, w2, b2, v_prev):
+    """The kernel's operands, H padded to the lanes: (k, b, d, h, hp, o, tensors..., v_prev, its strides)."""
+    k, b, d = x.shape
+    h, o = w1.shape[-1], w2.shape[-1]
+    hp = -(-h // LANES) * LANES
+    if hp != h or v_prev.stride(-1) != 1:
+        v_prev = _padded(v_prev, hp)  # zero membranes in the padding lanes never spike
+    ops = (x.contiguous(), _padded(w1, hp), _padded(b1.reshape(k, h), hp), _padded(w2.transpose(1, 2), hp),
+           b2.reshape(k, o).contiguous())
+    return k, b, d, h, hp, o, ops, v_prev, v_prev.stride(0), v_prev.stride(1)
+
+
+class _FusedSNN(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x, w1, b1, w2, b2, v_prev, consts, library):
+        k, b, d, h, hp, o, ops, vp, v_member, v_row = _snn_args(x, w1, b1, w2, b2, v_prev)
+        decay, threshold, hard, kind, width = consts
+        out = torch.empty(k, b, o, dtype=x.dtype)
+        if _library(library).fused_snn_forward(k, b, d, hp, o, *map(_ptr, ops), _ptr(vp), v_member, v_row,
+                                               decay, threshold, hard, _ptr(out), None, None):
+            raise ValueError(f"fused_layer: shape outside the kernel's limits (inputs {d}, outputs {o})")
+        ctx.save_for_backward(ops[0], ops[1], ops[2], ops[3], vp)
+        ctx.h, ctx.strides, ctx.consts, ctx.library = h, (v_member, v_row), consts, library
+        return out
+
+    @staticmethod
+    def backward(ctx, grad):
+        x, w1p, b1p, w2t, vp = ctx.saved_tensors
+        k, b, d = x.shape
+        hp, o, h = w1p.shape[-1], w2t.shape[1], ctx.h
+        dw1, db1, dw2t = torch.empty_like(w1p), torch.empty_like(b1p), torch.empty_like(w2t)
+        db2 = torch.empty(k, o, dtype=grad.dtype)
+        _library(ctx.library).fused_snn_backward(k, b, d, hp, o, *map(_ptr, (x, w1p, b1p, w2t, vp)), *ctx.strides,
+                                                 *ctx.consts, _ptr(grad.contiguous()),
+                                                 *map(_ptr, (dw1, db1, dw2t, db2)))
+        return (None, dw1[..., :h], db1[:, None, :h], dw2t[..., :h].transpose(1, 2), db2[:, None, :], None, None,
+                None)
+
+
+def snn_supported(cfg) -> bool:
+    """Whether the SNN kernel computes a tick of these LIF settings (``SNNConfig``):
+    one tick per step, plain-number constants, a surrogate it has."""
+    return (cfg.ticks == 1 and cfg.surrogate in SNN_SURROGATES
+            and not any(torch.is_tensor(c) for c in (cfg.decay, cfg.threshold, cfg.width)))
+
+
+def snn_layer(x: torch.Tensor, w1: torch.Tensor, b1: torch.Tensor, w2: torch.Tensor, b2: torch.Tensor,
+              v_prev: torch.Tensor, cfg, need_state: bool = False, count: bool = False, library: str | None = None):
+    """One tick of an SNN's single LIF hidden layer and the heads' input current.
+
+    x [K, B, D] and v_prev [K, B, H] (the hidden membranes: data, may be a
+    slice of the state), w1 [K, D, H], b1 [K, 1, H], w2 [K, H, O], b2 [K, 1, O];
+    ``cfg`` the LIF settings (:func:`snn_supported`). Returns (current [K, B, O],
+    the new membranes [K, B, H] if ``need_state`` else None, each member's
+    spike count [K] if ``count`` else None). With gradients enabled only the
+    current is differentiable, so then neither extra may be asked for.
+    """
+    if x.requires_grad or v_prev.requires_grad:
+        raise ValueError("fused_layer: the observation and the previous membrane must not need a gradient")
+    if not snn_supported(cfg):
+        raise ValueError(f"fused_layer: no SNN kernel for ticks={cfg.ticks}, surrogate={cfg.surrogate} "
+                         "or tensor-valued LIF constants")
+    consts = (float(cfg.decay), float(cfg.threshold), int(cfg.reset == "hard"), SNN_SURROGATES[cfg.surrogate],
+              float(cfg.width))
+    if torch.is_grad_enabled() and any(t.requires_grad for t in (w1, b1, w2, b2)):
+        if need_state or count:
+            raise ValueError("fused_layer: the new membrane and spike counts carry no gradient; ask for them without one")
+        return _FusedSNN.apply(x, w1, b1, w2, b2, v_prev, consts, library), None, None
+    k, b, d, h, hp, o, ops, vp, v_member, v_row = _snn_args(x, w1.detach(), b1.detach(), w2.detach(), b2.detach(),
+                                                            v_prev)
+    out = torch.empty(k, b, o, dtype=x.dtype)
+    v_new = torch.empty(k, b, hp, dtype=x.dtype) if need_state else None
+    spikes = torch.empty(k, dtype=torch.float64) if count else None
+    _library(library).fused_snn_forward(k, b, d, hp, o, *map(_ptr, ops), _ptr(vp), v_member, v_row, *consts[:3],
+                                        _ptr(out), v_new.data_ptr() if need_state else None,
+                                        spikes.data_ptr() if count else None)
+    return out, (v_new[..., :h] if need_state else None), (spikes.to(x.dtype) if count else None)

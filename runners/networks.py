@@ -220,6 +220,17 @@ class SNN(ActorCritic):
     def forward(self, obs: torch.Tensor, state: torch.Tensor, need_state: bool = True):
         vs = list(torch.split(state, self.splits, dim=-1))
         n = len(self.trunk)
+        if self._fused_tick(obs, vs[0], need_state):
+            counting = self.spike_sums is not None
+            current, v_hidden, spikes = fused_layer.snn_layer(
+                obs, self.trunk[0].weight, self.trunk[0].bias, *self.head_params(), vs[0], self.cfg,
+                need_state=need_state, count=counting)
+            if counting:
+                self.spike_sums[:, 0] += spikes / vs[0][0].numel()
+                self.spike_ticks += 1
+            out, vs[n] = self.readout(current, vs[n])
+            return (out[..., :self.act_dim], out[..., self.act_dim],
+                    torch.cat([v_hidden, vs[n]], dim=-1) if need_state else None)
         for _ in range(self.cfg.ticks):
             x = obs
             for i, layer in enumerate(self.trunk):
@@ -230,3 +241,11 @@ class SNN(ActorCritic):
                 self.spike_ticks += 1
             out, vs[n] = self.readout(self.heads(x), vs[n])
         return out[..., :self.act_dim], out[..., self.act_dim], torch.cat(vs, dim=-1) if need_state else None
+
+    def _fused_tick(self, obs: torch.Tensor, v_prev: torch.Tensor, need_state: bool) -> bool:
+        """Whether ``ppo.fused_layer`` computes this tick: one hidden layer on
+        the CPU, settings the kernel has, and no gradient through the membrane
+        (a rollout step, or an update step whose new state is not used)."""
+        return (self.fused_layer and len(self.trunk) == 1 and obs.device.type == "cpu"
+                and fused_layer.snn_supported(self.cfg) and not v_prev.requires_grad
+                and not (need_state and torch.is_grad_enabled()))

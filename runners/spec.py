@@ -176,13 +176,16 @@ class PPOConfig:
     (Cartpole), possibly not with more actions (Ant), so off by default;
     several times faster for the wide single-layer cells."""
     fused_layer: bool = False
-    """ANNs with one hidden layer on the CPU: the layer, its ELU and the heads,
-    forward and weight gradient, as one C kernel built with the system's
-    compiler (runners/fused_layer.py) that never writes a [batch, width]
-    tensor. Within float32 rounding of ATen's path (its own exp and summation
-    order) but not the same bits, so off by default; several times faster per
-    update for Cartpole's wide single-layer cells, slower where the inputs are
-    many (the Ant's 60), ignored for deeper ANNs, SNNs and GPU runs
+    """Nets with one hidden layer on the CPU: the layer (affine + ELU, or affine
+    + LIF for one tick) and the heads' product, forward and weight gradient,
+    as one C kernel built with the system's compiler (runners/fused_layer.py)
+    that never writes a [batch, width] tensor in the update. Within float32
+    rounding of ATen's path (its own exp and summation order) but not the same
+    bits, so off by default; several times faster per update for Cartpole's
+    wide single-layer cells, slower where the inputs are many (the Ant's 60).
+    Deeper nets, GPU runs, SNN settings the kernel lacks (ticks > 1, the
+    sigmoid and gaussian surrogates, learnable LIF constants) and steps whose
+    membrane carries a gradient (bptt > 1) take the usual path
     (bench/bench_roofline.py)."""
 
 

@@ -1,8 +1,12 @@
-"""The one-kernel ANN layer (runners/fused_layer.py, ``ppo.fused_layer``)
-against a float64 peer (torch autograd in double precision): as close as
-ATen's own float32 path, for the Cartpole grid's shapes, stacked members and
-widths that are not a multiple of the kernel's 8 lanes; the same bits at two
-ISA levels; a clear error without a compiler; a real run with the setting."""
+"""The one-kernel layers (runners/fused_layer.py, ``ppo.fused_layer``).
+
+ANN: against a float64 peer (torch autograd in double precision), as close
+as ATen's own float32 path, for the Cartpole grid's shapes, stacked members
+and widths that are not a multiple of the kernel's 8 lanes. SNN: against the
+unfused LIF model (ATen, float32), the same spikes and the gradient to float32
+rounding, both resets and both surrogates it has, the membrane as a slice of
+the state. Both: the same bits at two ISA levels; a clear error without a
+compiler; real runs with the setting."""
 from __future__ import annotations
 
 import platform
@@ -11,6 +15,7 @@ import pytest
 import torch
 
 from runners import RunSpec, fused_layer
+from runners.spec import SNNConfig
 from runners.rl import build_agent, train
 from tests.test_dense_kernels import _grads, _inputs, _model
 
@@ -72,10 +77,14 @@ def test_the_same_bits_at_baseline_x86_64_and_with_avx2(tmp_path):
     base = ["-O3", "-std=c11", "-shared", "-fPIC", "-ffp-contract=off"]
     libs = [str(fused_layer.build(flags=[*base, *march], folder=tmp_path)) for march in ([], ["-march=x86-64-v3"])]
     assert libs[0] != libs[1]
-    x, params, grad = _problem(2, 1500, 4, 264, 2, seed=4)
+    x, params, grad = _problem(2, 600, 4, 136, 2, seed=4)
     runs = [_run(lambda *a, lib=lib: fused_layer.layer(*a, library=lib), x, params, grad, torch.float32)
             for lib in libs]
     assert all(torch.equal(a, b) for a, b in zip(*runs))
+    v_prev = torch.rand(2, 600, 136, generator=torch.Generator().manual_seed(5))
+    snn = [_run(lambda x, *p, lib=lib: fused_layer.snn_layer(x, *p, v_prev, SNNConfig(reset="soft"), library=lib)[0],
+                x, params, grad, torch.float32) for lib in libs]
+    assert all(torch.equal(a, b) for a, b in zip(*snn))
 
 
 def test_without_a_compiler_the_error_names_the_setting(tmp_path):
@@ -105,12 +114,57 @@ def test_whole_model_uses_it_for_one_layer_only():
                 assert (a - b).abs().max() <= 1e-5 * a.abs().max()
 
 
+def _snn_grads(model, obs, state, weights):
+    """The update's forward (no new state) and every parameter's gradient."""
+    mean, value, _ = model(obs, state, need_state=False)
+    model.zero_grad()
+    (mean * weights[..., :-1]).sum().add((value * weights[..., -1]).sum()).backward()
+    return [p.grad.clone() for p in model.parameters() if p.grad is not None]
+
+
 @needs_cc
-def test_a_run_with_the_setting_trains_and_repeats():
-    """Two updates of a Cartpole ANN [16] through the real trainer, twice: finite
-    and the same bits; and within rounding of the default path's first update."""
+@pytest.mark.parametrize("reset,surrogate", [("hard", "rectangular"), ("soft", "polynomial")])
+@pytest.mark.parametrize("width,members", [(2048, 1), (100, 2), (6, 3)])
+def test_snn_tick_against_the_unfused_lif(reset, surrogate, width, members):
+    """A one-layer SNN: the rollout's forward (new state, spike rates) and the
+    update's gradient, fused against the unfused model on the same state."""
+    cfg = {"reset": reset, "surrogate": surrogate}
+    old, new = (_model("snn", [width], 1, members=members, **kernels) for kernels in ({}, {"fused_layer": True}))
+    old.cfg = new.cfg = old.lif.cfg = new.lif.cfg = old.readout.cfg = new.readout.cfg = SNNConfig(**cfg)
+    new.load_state_dict(old.state_dict())
+    obs, state, weights = _inputs(old, 8192, 1)
+    state = state - 0.2  # some membranes above the threshold (0.5), some below 0
+    for m in (old, new):
+        m.count_spikes()
+    with torch.no_grad():
+        ref, ours = old(obs, state), new(obs, state)
+    assert torch.equal(old.take_spike_rates(), new.take_spike_rates())
+    for a, b in zip(ref, ours):
+        assert (a - b).abs().max() <= 1e-5 * a.abs().max()
+    for a, b in zip(_snn_grads(old, obs, state, weights), _snn_grads(new, obs, state, weights)):
+        assert (a - b).abs().max() <= 1e-5 * a.abs().max()
+
+
+@needs_cc
+def test_snn_settings_without_a_kernel_run_unfused():
+    """A surrogate the kernel does not have (sigmoid) or two ticks: the default path, bit for bit."""
+    for cfg in (SNNConfig(surrogate="sigmoid"), SNNConfig(ticks=2)):
+        assert not fused_layer.snn_supported(cfg)
+        old, new = (_model("snn", [64], 1, **kernels) for kernels in ({}, {"fused_layer": True}))
+        old.cfg = new.cfg = old.lif.cfg = new.lif.cfg = old.readout.cfg = new.readout.cfg = cfg
+        new.load_state_dict(old.state_dict())
+        inputs = _inputs(old, 1024, 1)
+        for a, b in zip(_snn_grads(old, *inputs), _snn_grads(new, *inputs)):
+            assert torch.equal(a, b)
+
+
+@needs_cc
+@pytest.mark.parametrize("net", ["ann", "snn"])
+def test_a_run_with_the_setting_trains_and_repeats(net):
+    """Two updates of a Cartpole [16] net through the real trainer, twice: finite
+    and the same bits."""
     def run(fused):
-        spec = RunSpec.from_dict({"task": "cartpole", "net": "ann", "topology": [16], "member_seeds": [0, 1],
+        spec = RunSpec.from_dict({"task": "cartpole", "net": net, "topology": [16], "member_seeds": [0, 1],
                                   "ppo": {"envs": 64, "updates": 2, "eval_envs": 4, "fused_layer": fused}})
         agent = build_agent(spec, 4, 1, torch.device("cpu"))
         assert agent.model.fused_layer is fused
