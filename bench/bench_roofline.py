@@ -28,7 +28,7 @@ at conf/ppo/ant.yaml's), one member, one thread:
 - **Peers in the same run**, on the measured cells: ``ppo.reordered_head_grad``
   (the heads' weight gradient as (g^T x)^T), ``ppo.compiled_elu`` (ANN cells)
   and ``ppo.fused_layer`` (one-hidden-layer cells: the layer and heads as
-  one C kernel, runners/fused_layer.py), with the fused cells' measured/floor.
+  one C kernel, runners/fused_layer.py), with each peer's measured/floor.
 - **The allocator.** Every column keeps freed memory, as a sweep's job does
   (``executor.keep_freed_memory``, runners/memory.py), so "measured" is what a
   sweep gets. With ``SWEEP_KEEP_FREED_MEMORY=0`` the columns use glibc's
@@ -358,7 +358,7 @@ def main() -> int:
           "(FLOPs + env + ops) | measured / floor | goal | "
           + "".join(f"{name}: update ms (x) | " for name, _ in peers) + "load |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---|" + "---:|" * len(peers) + "---:|")
-    results, speedups, fused_ratios = {}, {name: [] for name, _ in peers}, []
+    results, speedups, peer_ratios = {}, {name: [] for name, _ in peers}, []
     for cell in measured_cells:
         task, net, topo = parse(cell)
         m, fl = measure(cell, args.updates, base), floor(cell)
@@ -374,8 +374,7 @@ def main() -> int:
                 continue
             p = measure(cell, args.updates, {**base, **extra})
             speedups[name].append((cell, m["update"] / p["update"]))
-            if name == "fused layer":
-                fused_ratios.append((cell, p["total"] / fl["total"], m["total"] / p["total"]))
+            peer_ratios.append((name, cell, p["total"] / fl["total"], m["total"] / p["total"]))
             row += f" {1e3 * p['update']:.0f} ({m['update'] / p['update']:.2f}x) |"
         print(row + f" {m['load']:.1f} |", flush=True)
 
@@ -445,9 +444,10 @@ def main() -> int:
             best = max(rows, key=lambda r: r[1])
             print(f"speed-up of the update, {name} over the default, same run: "
                   f"{min(r for _, r in rows):.2f}x to {best[1]:.2f}x ({label(best[0])})")
-    for cell, ratio, whole in fused_ratios:
-        print(f"ratio measured/floor with the fused layer, {label(cell)}: {ratio:.2f}x (whole update {whole:.2f}x "
-              f"faster than the default; goal {GOAL_CELL if parse(cell)[0] == 'cartpole' else GOAL_ANT}x)")
+    for name, cell, ratio, whole in peer_ratios:
+        goal = GOAL_CELL if parse(cell)[0] == "cartpole" else GOAL_ANT
+        print(f"ratio measured/floor with {name}, {label(cell)}: {ratio:.2f}x, goal {goal}x "
+              f"{'met' if ratio <= goal else 'NOT met'} (rollout + update {whole:.2f}x faster than the default)")
     print(f"load(1m) at end: {os.getloadavg()[0]:.2f}")
     return 0
 
