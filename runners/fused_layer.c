@@ -1,6 +1,7 @@
-/* One hidden ELU layer and the actor/critic heads, forward and gradient, in one pass.
+/* One hidden layer and the actor/critic heads, forward and gradient, in one pass.
 
-   out = b2 + elu(b1 + x W1) W2 for each of K stacked members, where
+   out = b2 + act(b1 + x W1) W2 for each of K stacked members, act the ANN's
+   ELU or one tick of the SNN's LIF neurons (lif_t below), where
      x   [K, B, D]  (the observation: no gradient is formed for it)
      W1  [K, D, H], b1 [K, H]     the hidden layer, H a multiple of 8
      W2t [K, O, H], b2 [K, O]     the heads, transposed so that a row is contiguous
@@ -120,34 +121,88 @@ static inline v8f hidden(const float *xn, const v8f *w1, v8f b1, int D) {
     return z;
 }
 
+/* The SNN's LIF settings and extra operands; NULL for the ANN. With the
+   previous membrane v_prev [K, B, H] given as data (rows v_row apart within a
+   member, members v_member apart: a slice of the state):
+     v = decay * v_prev * (1 - s_prev) + z   (hard reset; soft:
+         decay * v_prev - threshold * s_prev + z), s_prev = [v_prev > threshold]
+     s = [v - threshold > 0]
+   and s takes the place of the ANN's elu(z). The backward passes the gradient
+   through the spike's surrogate only: the new membrane carries none (a
+   rollout step, or an update with one step per sequence). v_new, when given,
+   receives v [K, B, H] contiguous; spikes, when given, each member's count. */
+typedef struct {
+    const float *v_prev;
+    int64_t v_member, v_row;
+    float decay, threshold, width;
+    int hard, kind;
+    float *v_new;
+    double *spikes;
+} lif_t;
+
+enum { RECTANGULAR = 0, POLYNOMIAL = 1 };
+
+static inline v8f step8(v8f u) { return select8(u > splat(0.0f), splat(1.0f), splat(0.0f)); }
+
+static inline v8f lif_tile(v8f z, v8f vp, const lif_t *c) {
+    v8f one = splat(1.0f), s_prev = step8(vp - splat(c->threshold));
+    if (c->hard) return splat(c->decay) * vp * (one - s_prev) + z;
+    return splat(c->decay) * vp - splat(c->threshold) * s_prev + z;
+}
+
+static inline v8f surrogate_tile(v8f u, const lif_t *c) {
+    v8f au = max8(u, -u);
+    if (c->kind == RECTANGULAR)
+        return step8(splat(c->width / 2) - au) / splat(c->width);
+    float sa = sqrtf(c->width);
+    return (splat(sa / 2) - splat(c->width) * au / splat(4.0f)) * step8(splat(2 / sa) - au);
+}
+
+/* The activation of one tile of row n: elu(z), or the LIF's spikes (writing
+   the membrane to *v); with slope, its derivative (the surrogate's). */
+static inline __attribute__((always_inline)) v8f activation(v8f z, const lif_t *lif, int64_t n, int j,
+                                                            v8f *slope, v8f *v) {
+    if (!lif) return elu_tile(z, slope);
+    v8f vn = lif_tile(z, load8(lif->v_prev + n * lif->v_row + j), lif);
+    if (v) *v = vn;
+    if (slope) *slope = surrogate_tile(vn - splat(lif->threshold), lif);
+    return step8(vn - splat(lif->threshold));
+}
+
 /* One member's forward; always inlined, so that the calls below with constant
-   D and O compile into loops unrolled over inputs and outputs. */
+   D, O and lif compile into loops unrolled over inputs and outputs. */
 static inline __attribute__((always_inline)) void forward_member(
         int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
-        const float *W2t, const float *b2, float *out, v8f *acc) {
+        const float *W2t, const float *b2, float *out, v8f *acc, const lif_t *lif, float *v_new, double *spikes) {
     v8f w1[MAX_D], w2[MAX_O];
+    double count = 0.0;
     for (int n0 = 0; n0 < B; n0 += ROWS) {
         int rows = B - n0 < ROWS ? B - n0 : ROWS;
         memset(acc, 0, sizeof(v8f) * rows * O);
         for (int j = 0; j < H; j += 8) {
             for (int d = 0; d < D; ++d) w1[d] = load8(W1 + (int64_t)d * H + j);
             for (int o = 0; o < O; ++o) w2[o] = load8(W2t + (int64_t)o * H + j);
-            v8f bj = load8(b1 + j);
+            v8f bj = load8(b1 + j), fired = splat(0.0f);
             for (int r = 0; r < rows; ++r) {
-                v8f h = elu_tile(hidden(x + (int64_t)(n0 + r) * D, w1, bj, D), 0);
+                int64_t n = n0 + r;
+                v8f v, h = activation(hidden(x + n * D, w1, bj, D), lif, n, j, 0, &v);
+                if (v_new) store8(v_new + n * H + j, v);
+                if (spikes) fired = fired + h; /* at most ROWS per lane: exact in float */
                 for (int o = 0; o < O; ++o) acc[r * O + o] = fma8(h, w2[o], acc[r * O + o]);
             }
+            if (spikes) count += hsum(fired);
         }
         for (int r = 0; r < rows; ++r)
             for (int o = 0; o < O; ++o)
                 out[(int64_t)(n0 + r) * O + o] = hsum(acc[r * O + o]) + b2[o];
     }
+    if (spikes) *spikes = count;
 }
 
-/* One member's weight gradients, overwritten (see fused_layer_backward). */
+/* One member's weight gradients from g = dL/dout [B, O], overwritten. */
 static inline __attribute__((always_inline)) void backward_member(
         int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
-        const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, float *db2) {
+        const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, float *db2, const lif_t *lif) {
     v8f w1[MAX_D], w2[MAX_O], a1[MAX_D], a2[MAX_O];
     memset(dW1, 0, sizeof(float) * D * H);
     memset(dW2t, 0, sizeof(float) * O * H);
@@ -164,8 +219,9 @@ static inline __attribute__((always_inline)) void backward_member(
             for (int o = 0; o < O; ++o) { w2[o] = load8(W2t + (int64_t)o * H + j); a2[o] = splat(0.0f); }
             v8f bj = load8(b1 + j), ab = splat(0.0f);
             for (int r = 0; r < rows; ++r) {
-                const float *xn = x + (int64_t)(n0 + r) * D, *gn = g + (int64_t)(n0 + r) * O;
-                v8f slope, h = elu_tile(hidden(xn, w1, bj, D), &slope);
+                int64_t n = n0 + r;
+                const float *xn = x + n * D, *gn = g + n * O;
+                v8f slope, h = activation(hidden(xn, w1, bj, D), lif, n, j, &slope, 0);
                 v8f dh = splat(0.0f);
                 for (int o = 0; o < O; ++o) {
                     dh = fma8(splat(gn[o]), w2[o], dh);
@@ -182,184 +238,90 @@ static inline __attribute__((always_inline)) void backward_member(
     }
 }
 
-/* The Cartpole shape (4 observations; one action's mean and the value) gets
-   its own unrolled copy; every other shape the general loops. The arithmetic,
-   and so the bits, are the same in both. */
+/* Every member, the Cartpole shape (4 observations; one action's mean and
+   the value) with its own unrolled copy, every other shape the general
+   loops: the arithmetic, and so the bits, are the same in both. */
 #define CARTPOLE(D, O) ((D) == 4 && (O) == 2)
 
-int fused_layer_forward(int K, int B, int D, int H, int O,
-                        const float *x, const float *W1, const float *b1,
-                        const float *W2t, const float *b2, float *out) {
+static inline __attribute__((always_inline)) int forward_all(
+        int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
+        const float *W2t, const float *b2, float *out, const lif_t *lif) {
     if (D > MAX_D || O > MAX_O || H % 8) return -1;
     v8f acc[ROWS * O]; /* each row's partial head sums, one vector per output */
     for (int k = 0; k < K; ++k) {
         const float *xk = x + (int64_t)k * B * D, *W1k = W1 + (int64_t)k * D * H, *b1k = b1 + (int64_t)k * H;
         const float *W2k = W2t + (int64_t)k * O * H, *b2k = b2 + (int64_t)k * O;
-        float *outk = out + (int64_t)k * B * O;
+        float *outk = out + (int64_t)k * B * O, *v_new = 0;
+        double *spikes = 0;
+        lif_t member;
+        const lif_t *lk = 0;
+        if (lif) {
+            member = *lif;
+            member.v_prev += k * lif->v_member;
+            lk = &member;
+            v_new = lif->v_new ? lif->v_new + (int64_t)k * B * H : 0;
+            spikes = lif->spikes ? lif->spikes + k : 0;
+        }
         if (CARTPOLE(D, O))
-            forward_member(B, 4, H, 2, xk, W1k, b1k, W2k, b2k, outk, acc);
+            forward_member(B, 4, H, 2, xk, W1k, b1k, W2k, b2k, outk, acc, lk, v_new, spikes);
         else
-            forward_member(B, D, H, O, xk, W1k, b1k, W2k, b2k, outk, acc);
+            forward_member(B, D, H, O, xk, W1k, b1k, W2k, b2k, outk, acc, lk, v_new, spikes);
     }
     return 0;
 }
 
-/* Given g = dL/dout [K, B, O], writes dL/dW1 [K, D, H], dL/db1 [K, H],
-   dL/dW2t [K, O, H] and dL/db2 [K, O] (overwritten, not accumulated). */
-int fused_layer_backward(int K, int B, int D, int H, int O,
-                         const float *x, const float *W1, const float *b1,
-                         const float *W2t, const float *g,
-                         float *dW1, float *db1, float *dW2t, float *db2) {
+static inline __attribute__((always_inline)) int backward_all(
+        int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
+        const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, float *db2, const lif_t *lif) {
     if (D > MAX_D || O > MAX_O || H % 8) return -1;
     for (int k = 0; k < K; ++k) {
         const float *xk = x + (int64_t)k * B * D, *gk = g + (int64_t)k * B * O;
         const float *W1k = W1 + (int64_t)k * D * H, *W2k = W2t + (int64_t)k * O * H, *b1k = b1 + (int64_t)k * H;
         float *dW1k = dW1 + (int64_t)k * D * H, *dW2k = dW2t + (int64_t)k * O * H;
         float *db1k = db1 + (int64_t)k * H, *db2k = db2 + (int64_t)k * O;
+        lif_t member;
+        const lif_t *lk = 0;
+        if (lif) {
+            member = *lif;
+            member.v_prev += k * lif->v_member;
+            lk = &member;
+        }
         if (CARTPOLE(D, O))
-            backward_member(B, 4, H, 2, xk, W1k, b1k, W2k, gk, dW1k, db1k, dW2k, db2k);
+            backward_member(B, 4, H, 2, xk, W1k, b1k, W2k, gk, dW1k, db1k, dW2k, db2k, lk);
         else
-            backward_member(B, D, H, O, xk, W1k, b1k, W2k, gk, dW1k, db1k, dW2k, db2k);
+            backward_member(B, D, H, O, xk, W1k, b1k, W2k, gk, dW1k, db1k, dW2k, db2k, lk);
     }
     return 0;
 }
 
-/* ---- The SNN's hidden LIF layer and the heads' input current, for one tick.
+/* ---- The exported entry points (runners/fused_layer.py). */
 
-   With the previous membrane v_prev [K, B, H] given as data (rows of stride
-   v_row within a member, members v_member apart: a slice of the state):
-     v   = decay * v_prev * (1 - s_prev) + z     (hard reset; soft:
-           decay * v_prev - threshold * s_prev + z), s_prev = [v_prev > threshold]
-     s   = [v - threshold > 0],  z = b1 + x W1
-     out = b2 + s W2          (the heads' current; their non-spiking readout stays outside)
-   and, in the backward, the gradient through the spike's surrogate only: the
-   new membrane carries none (a rollout step, or an update with one step per
-   sequence). v_new, when given, receives v [K, B, H] contiguous; spikes, when
-   given, each member's spike count [K]. */
-
-enum { RECTANGULAR = 0, POLYNOMIAL = 1 };
-
-static inline v8f lif_tile(v8f z, v8f vp, float decay, float threshold, int hard) {
-    v8f one = splat(1.0f), s_prev = select8(vp - splat(threshold) > splat(0.0f), one, splat(0.0f));
-    if (hard) return splat(decay) * vp * (one - s_prev) + z;
-    return splat(decay) * vp - splat(threshold) * s_prev + z;
+/* The ANN: out [K, B, O] = b2 + elu(b1 + x W1) W2. */
+int fused_layer_forward(int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
+                        const float *W2t, const float *b2, float *out) {
+    return forward_all(K, B, D, H, O, x, W1, b1, W2t, b2, out, 0);
 }
 
-static inline v8f surrogate_tile(v8f u, int kind, float width) {
-    v8f au = max8(u, -u);
-    if (kind == RECTANGULAR)
-        return select8(au < splat(width / 2), splat(1.0f), splat(0.0f)) / splat(width);
-    float sa = sqrtf(width);
-    return (splat(sa / 2) - splat(width) * au / splat(4.0f)) * select8(au < splat(2 / sa), splat(1.0f), splat(0.0f));
+/* Given g = dL/dout [K, B, O], writes dL/dW1 [K, D, H], dL/db1 [K, H],
+   dL/dW2t [K, O, H] and dL/db2 [K, O] (overwritten, not accumulated). */
+int fused_layer_backward(int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
+                         const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, float *db2) {
+    return backward_all(K, B, D, H, O, x, W1, b1, W2t, g, dW1, db1, dW2t, db2, 0);
 }
 
-static inline __attribute__((always_inline)) void snn_forward_member(
-        int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
-        const float *W2t, const float *b2, const float *vp, int64_t v_row, float decay, float threshold,
-        int hard, float *out, float *v_new, double *spikes, v8f *acc) {
-    v8f w1[MAX_D], w2[MAX_O];
-    double count = 0.0;
-    for (int n0 = 0; n0 < B; n0 += ROWS) {
-        int rows = B - n0 < ROWS ? B - n0 : ROWS;
-        memset(acc, 0, sizeof(v8f) * rows * O);
-        for (int j = 0; j < H; j += 8) {
-            for (int d = 0; d < D; ++d) w1[d] = load8(W1 + (int64_t)d * H + j);
-            for (int o = 0; o < O; ++o) w2[o] = load8(W2t + (int64_t)o * H + j);
-            v8f bj = load8(b1 + j), fired = splat(0.0f);
-            for (int r = 0; r < rows; ++r) {
-                int64_t n = n0 + r;
-                v8f v = lif_tile(hidden(x + n * D, w1, bj, D), load8(vp + n * v_row + j), decay, threshold, hard);
-                v8f s = select8(v - splat(threshold) > splat(0.0f), splat(1.0f), splat(0.0f));
-                if (v_new) store8(v_new + n * H + j, v);
-                fired = fired + s; /* at most ROWS per lane: exact in float */
-                for (int o = 0; o < O; ++o) acc[r * O + o] = fma8(s, w2[o], acc[r * O + o]);
-            }
-            count += hsum(fired);
-        }
-        for (int r = 0; r < rows; ++r)
-            for (int o = 0; o < O; ++o)
-                out[(int64_t)(n0 + r) * O + o] = hsum(acc[r * O + o]) + b2[o];
-    }
-    if (spikes) *spikes = count;
+/* The SNN: out [K, B, O] = b2 + s W2 for the spikes s of one LIF tick (lif_t). */
+int fused_snn_forward(int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
+                      const float *W2t, const float *b2, const float *v_prev, int64_t v_member, int64_t v_row,
+                      float decay, float threshold, int hard, float *out, float *v_new, double *spikes) {
+    lif_t lif = {v_prev, v_member, v_row, decay, threshold, 0.0f, hard, RECTANGULAR, v_new, spikes};
+    return forward_all(K, B, D, H, O, x, W1, b1, W2t, b2, out, &lif);
 }
 
-static inline __attribute__((always_inline)) void snn_backward_member(
-        int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
-        const float *W2t, const float *vp, int64_t v_row, float decay, float threshold, int hard,
-        int kind, float width, const float *g, float *dW1, float *db1, float *dW2t, float *db2) {
-    v8f w1[MAX_D], w2[MAX_O], a1[MAX_D], a2[MAX_O];
-    memset(dW1, 0, sizeof(float) * D * H);
-    memset(dW2t, 0, sizeof(float) * O * H);
-    memset(db1, 0, sizeof(float) * H);
-    for (int o = 0; o < O; ++o) {
-        double s = 0.0;
-        for (int n = 0; n < B; ++n) s += g[(int64_t)n * O + o];
-        db2[o] = (float)s;
-    }
-    for (int n0 = 0; n0 < B; n0 += ROWS) {
-        int rows = B - n0 < ROWS ? B - n0 : ROWS;
-        for (int j = 0; j < H; j += 8) {
-            for (int d = 0; d < D; ++d) { w1[d] = load8(W1 + (int64_t)d * H + j); a1[d] = splat(0.0f); }
-            for (int o = 0; o < O; ++o) { w2[o] = load8(W2t + (int64_t)o * H + j); a2[o] = splat(0.0f); }
-            v8f bj = load8(b1 + j), ab = splat(0.0f);
-            for (int r = 0; r < rows; ++r) {
-                int64_t n = n0 + r;
-                const float *xn = x + n * D, *gn = g + n * O;
-                v8f u = lif_tile(hidden(xn, w1, bj, D), load8(vp + n * v_row + j), decay, threshold, hard)
-                        - splat(threshold);
-                v8f s = select8(u > splat(0.0f), splat(1.0f), splat(0.0f));
-                v8f ds = splat(0.0f);
-                for (int o = 0; o < O; ++o) {
-                    ds = fma8(splat(gn[o]), w2[o], ds);
-                    a2[o] = fma8(splat(gn[o]), s, a2[o]);
-                }
-                v8f dz = ds * surrogate_tile(u, kind, width);
-                ab = ab + dz;
-                for (int d = 0; d < D; ++d) a1[d] = fma8(splat(xn[d]), dz, a1[d]);
-            }
-            for (int d = 0; d < D; ++d) store8(dW1 + (int64_t)d * H + j, load8(dW1 + (int64_t)d * H + j) + a1[d]);
-            for (int o = 0; o < O; ++o) store8(dW2t + (int64_t)o * H + j, load8(dW2t + (int64_t)o * H + j) + a2[o]);
-            store8(db1 + j, load8(db1 + j) + ab);
-        }
-    }
-}
-
-int fused_snn_forward(int K, int B, int D, int H, int O,
-                      const float *x, const float *W1, const float *b1, const float *W2t, const float *b2,
-                      const float *v_prev, int64_t v_member, int64_t v_row, float decay, float threshold, int hard,
-                      float *out, float *v_new, double *spikes) {
-    if (D > MAX_D || O > MAX_O || H % 8) return -1;
-    v8f acc[ROWS * O];
-    for (int k = 0; k < K; ++k) {
-        const float *xk = x + (int64_t)k * B * D, *W1k = W1 + (int64_t)k * D * H, *b1k = b1 + (int64_t)k * H;
-        const float *W2k = W2t + (int64_t)k * O * H, *b2k = b2 + (int64_t)k * O, *vk = v_prev + k * v_member;
-        float *outk = out + (int64_t)k * B * O, *vnk = v_new ? v_new + (int64_t)k * B * H : 0;
-        double *sk = spikes ? spikes + k : 0;
-        if (CARTPOLE(D, O))
-            snn_forward_member(B, 4, H, 2, xk, W1k, b1k, W2k, b2k, vk, v_row, decay, threshold, hard, outk, vnk, sk, acc);
-        else
-            snn_forward_member(B, D, H, O, xk, W1k, b1k, W2k, b2k, vk, v_row, decay, threshold, hard, outk, vnk, sk, acc);
-    }
-    return 0;
-}
-
-int fused_snn_backward(int K, int B, int D, int H, int O,
-                       const float *x, const float *W1, const float *b1, const float *W2t,
-                       const float *v_prev, int64_t v_member, int64_t v_row, float decay, float threshold, int hard,
-                       int kind, float width, const float *g,
+int fused_snn_backward(int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
+                       const float *W2t, const float *v_prev, int64_t v_member, int64_t v_row, float decay,
+                       float threshold, int hard, int kind, float width, const float *g,
                        float *dW1, float *db1, float *dW2t, float *db2) {
-    if (D > MAX_D || O > MAX_O || H % 8 || (kind != RECTANGULAR && kind != POLYNOMIAL)) return -1;
-    for (int k = 0; k < K; ++k) {
-        const float *xk = x + (int64_t)k * B * D, *gk = g + (int64_t)k * B * O, *vk = v_prev + k * v_member;
-        const float *W1k = W1 + (int64_t)k * D * H, *W2k = W2t + (int64_t)k * O * H, *b1k = b1 + (int64_t)k * H;
-        float *dW1k = dW1 + (int64_t)k * D * H, *dW2k = dW2t + (int64_t)k * O * H;
-        float *db1k = db1 + (int64_t)k * H, *db2k = db2 + (int64_t)k * O;
-        if (CARTPOLE(D, O))
-            snn_backward_member(B, 4, H, 2, xk, W1k, b1k, W2k, vk, v_row, decay, threshold, hard, kind, width,
-                                gk, dW1k, db1k, dW2k, db2k);
-        else
-            snn_backward_member(B, D, H, O, xk, W1k, b1k, W2k, vk, v_row, decay, threshold, hard, kind, width,
-                                gk, dW1k, db1k, dW2k, db2k);
-    }
-    return 0;
+    if (kind != RECTANGULAR && kind != POLYNOMIAL) return -1;
+    lif_t lif = {v_prev, v_member, v_row, decay, threshold, width, hard, kind, 0, 0};
+    return backward_all(K, B, D, H, O, x, W1, b1, W2t, g, dW1, db1, dW2t, db2, &lif);
 }
