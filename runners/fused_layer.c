@@ -243,6 +243,14 @@ static inline __attribute__((always_inline)) void backward_member(
    loops: the arithmetic, and so the bits, are the same in both. */
 #define CARTPOLE(D, O) ((D) == 4 && (O) == 2)
 
+/* Member k's view of the LIF operands (in *slot), or NULL for the ANN. */
+static inline const lif_t *member_lif(const lif_t *lif, int k, lif_t *slot) {
+    if (!lif) return 0;
+    *slot = *lif;
+    slot->v_prev += k * lif->v_member;
+    return slot;
+}
+
 static inline __attribute__((always_inline)) int forward_all(
         int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
         const float *W2t, const float *b2, float *out, const lif_t *lif) {
@@ -253,12 +261,9 @@ static inline __attribute__((always_inline)) int forward_all(
         const float *W2k = W2t + (int64_t)k * O * H, *b2k = b2 + (int64_t)k * O;
         float *outk = out + (int64_t)k * B * O, *v_new = 0;
         double *spikes = 0;
-        lif_t member;
-        const lif_t *lk = 0;
+        lif_t slot;
+        const lif_t *lk = member_lif(lif, k, &slot);
         if (lif) {
-            member = *lif;
-            member.v_prev += k * lif->v_member;
-            lk = &member;
             v_new = lif->v_new ? lif->v_new + (int64_t)k * B * H : 0;
             spikes = lif->spikes ? lif->spikes + k : 0;
         }
@@ -279,13 +284,8 @@ static inline __attribute__((always_inline)) int backward_all(
         const float *W1k = W1 + (int64_t)k * D * H, *W2k = W2t + (int64_t)k * O * H, *b1k = b1 + (int64_t)k * H;
         float *dW1k = dW1 + (int64_t)k * D * H, *dW2k = dW2t + (int64_t)k * O * H;
         float *db1k = db1 + (int64_t)k * H, *db2k = db2 + (int64_t)k * O;
-        lif_t member;
-        const lif_t *lk = 0;
-        if (lif) {
-            member = *lif;
-            member.v_prev += k * lif->v_member;
-            lk = &member;
-        }
+        lif_t slot;
+        const lif_t *lk = member_lif(lif, k, &slot);
         if (CARTPOLE(D, O))
             backward_member(B, 4, H, 2, xk, W1k, b1k, W2k, gk, dW1k, db1k, dW2k, db2k, lk);
         else
