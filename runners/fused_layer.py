@@ -3,8 +3,8 @@
 The single-hidden-layer cells of the Cartpole grid (4 inputs, widths up to
 2048, 2 head columns) spend their update in passes over [B, H] activations,
 a few FLOPs per element each: the K=4 first-layer product, ATen's ELU or the
-LIF tick, the skinny head products and the bias sums (docs/performance.md,
-"Where the update's time goes"). fused_layer.c computes the layer and the
+LIF tick, the skinny head products and the bias sums
+(docs/performance.md#the-floor). fused_layer.c computes the layer and the
 heads' product, and their weight gradients, without ever writing a [B, H]
 tensor in the update (the backward recomputes the activation):
 
