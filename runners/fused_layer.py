@@ -58,7 +58,13 @@ def _flags() -> list[str]:
 
 
 def _cache_dir() -> Path:
-    base = os.environ.get("TORCHINDUCTOR_CACHE_DIR") or str(Path(tempfile.gettempdir()) / f"torchinductor_{getpass.getuser()}")
+    base = os.environ.get("TORCHINDUCTOR_CACHE_DIR")
+    if not base:  # inductor's own default
+        try:
+            user = getpass.getuser()
+        except (KeyError, OSError):  # a uid without a passwd entry (some containers)
+            user = str(os.getuid())
+        base = str(Path(tempfile.gettempdir()) / f"torchinductor_{user}")
     return Path(base) / "sweep_fused_layer"
 
 
