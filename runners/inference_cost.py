@@ -189,12 +189,20 @@ class InferenceCounter:
 
     def __enter__(self) -> "InferenceCounter":
         self._wire(register=True)
+        # The counts come from hooks on the layer modules, which the one-kernel
+        # path (ppo.fused_layer) never calls; while counting, the model takes
+        # the module path, the same function to float32 rounding.
+        self._fused = getattr(self.model, "fused_layer", False)
+        if self._fused:
+            self.model.fused_layer = False
         return self
 
     def __exit__(self, *exc) -> None:
         for h in self._handles:
             h.remove()
         self._handles.clear()
+        if self._fused:
+            self.model.fused_layer = True
 
     # -- counting ----------------------------------------------------------
     def step(self, running: torch.Tensor) -> None:

@@ -40,12 +40,17 @@ def _run(model, obs_steps: list[list[list[float]]], running: list[list[bool]]):
     return counter.summary(EnergyConfig(mac_pj=4.6, ac_pj=0.9))[0]
 
 
-def test_snn_toy_counted_by_hand():
+@pytest.mark.parametrize("fused", [False, True])
+def test_snn_toy_counted_by_hand(fused):
     # env 0 runs 3 steps; env 1 counts only its first step (its episode ended),
-    # and its later, large observations must not count.
+    # and its later, large observations must not count. A model trained with
+    # ppo.fused_layer (whose kernel calls no layer module) counts the same.
     obs = [[[1.0, 0.0], [1.0, 1.0]], [[0.0, 0.7], [5.0, 5.0]], [[0.3, 0.3], [5.0, 5.0]]]
     running = [[True, True], [True, False], [True, False]]
-    c = _run(_toy("snn"), obs, running)
+    model = _toy("snn")
+    model.fused_layer = fused
+    c = _run(model, obs, running)
+    assert model.fused_layer is fused
     # Spikes (hard reset, decay 0.2, threshold 0.5), env 0: [1,0,0], [0,1,0]
     # (unit 0 was reset), [0,0,0] (0.3 each, below threshold); env 1: [1,1,0].
     assert c["actions"] == 4
