@@ -128,7 +128,7 @@ class ActorCritic(MemberModel):
 
     ``compiled_elu`` and ``reordered_head_grad`` choose the faster kernels of
     runners/dense_kernels.py (``ppo.compiled_elu``, ``ppo.reordered_head_grad``),
-    ``fused_layer`` the one-kernel ANN of runners/fused_layer.py
+    ``fused_layer`` the one-kernel single-layer nets of runners/fused_layer.py
     (``ppo.fused_layer``); all default to the paths every recorded run used.
     """
 
