@@ -47,6 +47,18 @@ import torch
 SOURCE = Path(__file__).with_name("fused_layer.c")
 LANES = 8
 """The kernel's vector width: H is padded to a multiple of it (zero weights add exact zeros)."""
+MAX_INPUTS = 32
+"""The most inputs a net may have for the models to take the kernel. Its
+first layer is a broadcast multiply-add per input, without a matmul's
+register blocking, so its cost grows with the inputs where MKL's barely does:
+fused over ATen, forward + backward of one member on one thread (beside two
+busy workers), 4 / 16 / 32 / 60 inputs: width 256 4.3x / 1.2x / 1.1x / 0.6x,
+width 2048 16x / 3.9x / 2.4x / 1.2x."""
+
+
+def takes(obs_dim: int, layers: int, device: torch.device | str) -> bool:
+    """Whether a net with these inputs and hidden layers, on ``device``, takes the kernel."""
+    return layers == 1 and obs_dim <= MAX_INPUTS and torch.device(device).type == "cpu"
 
 
 def _flags() -> list[str]:

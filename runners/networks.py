@@ -167,7 +167,7 @@ class ANN(ActorCritic):
     """Linear + ELU hidden layers, linear heads. Carries no state."""
 
     def forward(self, obs: torch.Tensor, state: torch.Tensor, need_state: bool = True):
-        if self.fused_layer and len(self.trunk) == 1 and obs.device.type == "cpu":
+        if self.fused_layer and fused_layer.takes(self.obs_dim, len(self.trunk), obs.device):
             out = fused_layer.layer(obs, self.trunk[0].weight, self.trunk[0].bias, *self.head_params())
             return out[..., :self.act_dim], out[..., self.act_dim], state if need_state else None
         x = obs
@@ -244,8 +244,9 @@ class SNN(ActorCritic):
 
     def _fused_tick(self, obs: torch.Tensor, v_prev: torch.Tensor, need_state: bool) -> bool:
         """Whether ``ppo.fused_layer`` computes this tick: one hidden layer on
-        the CPU, settings the kernel has, and no gradient through the membrane
+        few inputs on the CPU (:func:`fused_layer.takes`), settings the kernel
+        has, and no gradient through the membrane
         (a rollout step, or an update step whose new state is not used)."""
-        return (self.fused_layer and len(self.trunk) == 1 and obs.device.type == "cpu"
+        return (self.fused_layer and fused_layer.takes(self.obs_dim, len(self.trunk), obs.device)
                 and fused_layer.snn_supported(self.cfg) and not v_prev.requires_grad
                 and not (need_state and torch.is_grad_enabled()))

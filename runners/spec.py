@@ -182,8 +182,9 @@ class PPOConfig:
     that never writes a [batch, width] tensor in the update. Within float32
     rounding of ATen's path (its own exp and summation order) but not the same
     bits, so off by default; several times faster per update for Cartpole's
-    wide single-layer cells, slower where the inputs are many (the Ant's 60).
-    Deeper nets, GPU runs, SNN settings the kernel lacks (ticks > 1, the
+    wide single-layer cells. Nets with more than 32 inputs (the Ant's 60,
+    where it would be slower: runners/fused_layer.MAX_INPUTS), deeper nets,
+    GPU runs, SNN settings the kernel lacks (ticks > 1, the
     sigmoid and gaussian surrogates, learnable LIF constants) and steps whose
     membrane carries a gradient (bptt > 1) take the usual path
     (bench/bench_roofline.py)."""

@@ -15,6 +15,8 @@ import pytest
 import torch
 
 from runners import RunSpec, fused_layer
+from runners.networks import ANN, SNN
+from runners.rng import member_generators
 from runners.spec import SNNConfig
 from runners.rl import build_agent, train
 from tests.test_dense_kernels import _grads, _inputs, _model
@@ -112,6 +114,22 @@ def test_whole_model_uses_it_for_one_layer_only():
                 assert torch.equal(a, b)
             else:
                 assert (a - b).abs().max() <= 1e-5 * a.abs().max()
+
+
+def test_many_inputs_take_the_usual_path():
+    """More inputs than MAX_INPUTS (the Ant's 60, where the kernel is slower):
+    both nets ignore the setting, bit for bit."""
+    assert not fused_layer.takes(60, 1, "cpu") and fused_layer.takes(4, 1, "cpu")
+    g = torch.Generator().manual_seed(7)
+    obs, weights = torch.randn(1, 512, 60, generator=g), torch.randn(1, 512, 9, generator=g)
+    for net in (ANN, SNN):
+        old, new = (net(1, 60, 8, [256], member_generators([0], "cpu", salt=2), *([SNNConfig()] if net is SNN else []))
+                    for _ in range(2))
+        new.fused_layer = True
+        new.load_state_dict(old.state_dict())
+        state = old.initial_state(512, "cpu")
+        for a, b in zip(_snn_grads(old, obs, state, weights), _snn_grads(new, obs, state, weights)):
+            assert torch.equal(a, b)
 
 
 def _snn_grads(model, obs, state, weights):
