@@ -369,7 +369,9 @@ def main() -> int:
                f"| {1e3 * m['update']:.0f} | {1e3 * m['total']:.0f} | {1e3 * fl['total']:.0f} ({1e3 * fl['flops']:.0f} + "
                f"{1e3 * fl['env']:.0f} + {1e3 * fl['ops']:.0f}) | {ratio:.2f}x | {'met' if ratio <= goal else 'NOT met'} |")
         for name, extra in peers:
-            if (name == "compiled ELU" and net != "ann") or (name == "fused layer" and len(topo) > 1):
+            # The fused layer takes one-layer nets on few inputs (the Ant's 60 are
+            # above runners.fused_layer.MAX_INPUTS: the same path as the default).
+            if (name == "compiled ELU" and net != "ann") or (name == "fused layer" and (len(topo) > 1 or task == "ant")):
                 row += " - |"
                 continue
             p = measure(cell, args.updates, {**base, **extra})
