@@ -143,21 +143,39 @@ def _padded(t: torch.Tensor, h: int) -> torch.Tensor:
     return torch.nn.functional.pad(t, (0, h - t.shape[-1])).contiguous()
 
 
+def _operands(x, w1, b1, w2, b2):
+    """The kernel's shapes and operands, H padded to the lanes: (k, b, d, h, hp, o, (x, w1, b1, w2^T, b2))."""
+    k, b, d = x.shape
+    h, o = w1.shape[-1], w2.shape[-1]
+    hp = -(-h // LANES) * LANES
+    ops = (x.contiguous(), _padded(w1, hp), _padded(b1.reshape(k, h), hp), _padded(w2.transpose(1, 2), hp),
+           b2.reshape(k, o).contiguous())
+    return k, b, d, h, hp, o, ops
+
+
+def _checked(rc: int, d: int, o: int) -> None:
+    if rc:
+        raise ValueError(f"fused_layer: shape outside the kernel's limits (inputs {d}, outputs {o})")
+
+
+def _grad_buffers(w1p, b1p, w2t):
+    """Empty dW1, db1, dW2^T, db2 for the kernel's backward to overwrite."""
+    return (torch.empty_like(w1p), torch.empty_like(b1p), torch.empty_like(w2t),
+            torch.empty(w2t.shape[0], w2t.shape[1], dtype=w2t.dtype))
+
+
+def _weight_grads(dw1, db1, dw2t, db2, h):
+    """The kernel's gradients in the parameters' shapes, padding lanes dropped."""
+    return dw1[..., :h], db1[:, None, :h], dw2t[..., :h].transpose(1, 2), db2[:, None, :]
+
+
 class _FusedLayer(torch.autograd.Function):
     @staticmethod
     def forward(ctx, x, w1, b1, w2, b2, library):
-        k, b, d = x.shape
-        h, o = w1.shape[-1], w2.shape[-1]
-        hp = -(-h // LANES) * LANES
-        x = x.contiguous()
-        w1p, b1p = _padded(w1, hp), _padded(b1.reshape(k, h), hp)
-        w2t = _padded(w2.transpose(1, 2), hp)
-        b2c = b2.reshape(k, o).contiguous()
+        k, b, d, h, hp, o, ops = _operands(x, w1, b1, w2, b2)
         out = torch.empty(k, b, o, dtype=x.dtype)
-        lib = _library(library)
-        if lib.fused_layer_forward(k, b, d, hp, o, *map(_ptr, (x, w1p, b1p, w2t, b2c, out))):
-            raise ValueError(f"fused_layer: shape outside the kernel's limits (inputs {d}, outputs {o})")
-        ctx.save_for_backward(x, w1p, b1p, w2t)
+        _checked(_library(library).fused_layer_forward(k, b, d, hp, o, *map(_ptr, (*ops, out))), d, o)
+        ctx.save_for_backward(*ops[:4])
         ctx.h, ctx.library = h, library
         return out
 
@@ -165,14 +183,10 @@ class _FusedLayer(torch.autograd.Function):
     def backward(ctx, grad):
         x, w1p, b1p, w2t = ctx.saved_tensors
         k, b, d = x.shape
-        hp, o, h = w1p.shape[-1], w2t.shape[1], ctx.h
-        grad = grad.contiguous()
-        dw1, db1, dw2t = torch.empty_like(w1p), torch.empty_like(b1p), torch.empty_like(w2t)
-        db2 = torch.empty(k, o, dtype=grad.dtype)
+        grads = _grad_buffers(w1p, b1p, w2t)
         _library(ctx.library).fused_layer_backward(
-            k, b, d, hp, o, *map(_ptr, (x, w1p, b1p, w2t, grad, dw1, db1, dw2t, db2)))
-        return (None, dw1[..., :h], db1[:, None, :h], dw2t[..., :h].transpose(1, 2),
-                db2[:, None, :], None)
+            k, b, d, w1p.shape[-1], w2t.shape[1], *map(_ptr, (x, w1p, b1p, w2t, grad.contiguous(), *grads)))
+        return (None, *_weight_grads(*grads, ctx.h), None)
 
 
 def layer(x: torch.Tensor, w1: torch.Tensor, b1: torch.Tensor, w2: torch.Tensor, b2: torch.Tensor,
@@ -195,14 +209,10 @@ SNN_SURROGATES = {"rectangular": 0, "polynomial": 1}
 
 
 def _snn_args(x, w1, b1, w2, b2, v_prev):
-    """The kernel's operands, H padded to the lanes: (k, b, d, h, hp, o, tensors..., v_prev, its strides)."""
-    k, b, d = x.shape
-    h, o = w1.shape[-1], w2.shape[-1]
-    hp = -(-h // LANES) * LANES
+    """:func:`_operands` and the membrane, padded like H where needed: (..., v_prev, its strides)."""
+    k, b, d, h, hp, o, ops = _operands(x, w1, b1, w2, b2)
     if hp != h or v_prev.stride(-1) != 1:
         v_prev = _padded(v_prev, hp)  # zero membranes in the padding lanes never spike
-    ops = (x.contiguous(), _padded(w1, hp), _padded(b1.reshape(k, h), hp), _padded(w2.transpose(1, 2), hp),
-           b2.reshape(k, o).contiguous())
     return k, b, d, h, hp, o, ops, v_prev, v_prev.stride(0), v_prev.stride(1)
 
 
@@ -212,10 +222,9 @@ class _FusedSNN(torch.autograd.Function):
         k, b, d, h, hp, o, ops, vp, v_member, v_row = _snn_args(x, w1, b1, w2, b2, v_prev)
         decay, threshold, hard, kind, width = consts
         out = torch.empty(k, b, o, dtype=x.dtype)
-        if _library(library).fused_snn_forward(k, b, d, hp, o, *map(_ptr, ops), _ptr(vp), v_member, v_row,
-                                               decay, threshold, hard, _ptr(out), None, None):
-            raise ValueError(f"fused_layer: shape outside the kernel's limits (inputs {d}, outputs {o})")
-        ctx.save_for_backward(ops[0], ops[1], ops[2], ops[3], vp)
+        _checked(_library(library).fused_snn_forward(k, b, d, hp, o, *map(_ptr, ops), _ptr(vp), v_member, v_row,
+                                                     decay, threshold, hard, _ptr(out), None, None), d, o)
+        ctx.save_for_backward(*ops[:4], vp)
         ctx.h, ctx.strides, ctx.consts, ctx.library = h, (v_member, v_row), consts, library
         return out
 
@@ -223,14 +232,11 @@ class _FusedSNN(torch.autograd.Function):
     def backward(ctx, grad):
         x, w1p, b1p, w2t, vp = ctx.saved_tensors
         k, b, d = x.shape
-        hp, o, h = w1p.shape[-1], w2t.shape[1], ctx.h
-        dw1, db1, dw2t = torch.empty_like(w1p), torch.empty_like(b1p), torch.empty_like(w2t)
-        db2 = torch.empty(k, o, dtype=grad.dtype)
-        _library(ctx.library).fused_snn_backward(k, b, d, hp, o, *map(_ptr, (x, w1p, b1p, w2t, vp)), *ctx.strides,
-                                                 *ctx.consts, _ptr(grad.contiguous()),
-                                                 *map(_ptr, (dw1, db1, dw2t, db2)))
-        return (None, dw1[..., :h], db1[:, None, :h], dw2t[..., :h].transpose(1, 2), db2[:, None, :], None, None,
-                None)
+        grads = _grad_buffers(w1p, b1p, w2t)
+        _library(ctx.library).fused_snn_backward(k, b, d, w1p.shape[-1], w2t.shape[1],
+                                                 *map(_ptr, (x, w1p, b1p, w2t, vp)), *ctx.strides, *ctx.consts,
+                                                 _ptr(grad.contiguous()), *map(_ptr, grads))
+        return (None, *_weight_grads(*grads, ctx.h), None, None, None)
 
 
 def snn_supported(cfg) -> bool:
@@ -267,7 +273,7 @@ def snn_layer(x: torch.Tensor, w1: torch.Tensor, b1: torch.Tensor, w2: torch.Ten
     out = torch.empty(k, b, o, dtype=x.dtype)
     v_new = torch.empty(k, b, hp, dtype=x.dtype) if need_state else None
     spikes = torch.empty(k, dtype=torch.float64) if count else None
-    _library(library).fused_snn_forward(k, b, d, hp, o, *map(_ptr, ops), _ptr(vp), v_member, v_row, *consts[:3],
-                                        _ptr(out), v_new.data_ptr() if need_state else None,
-                                        spikes.data_ptr() if count else None)
+    _checked(_library(library).fused_snn_forward(k, b, d, hp, o, *map(_ptr, ops), _ptr(vp), v_member, v_row,
+                                                 *consts[:3], _ptr(out), v_new.data_ptr() if need_state else None,
+                                                 spikes.data_ptr() if count else None), d, o)
     return out, (v_new[..., :h] if need_state else None), (spikes.to(x.dtype) if count else None)
