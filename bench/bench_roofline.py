@@ -27,8 +27,9 @@ at conf/ppo/ant.yaml's), one member, one thread:
   against the sum of the floors (goal 1.3x).
 - **Peers in the same run**, on the measured cells: ``ppo.reordered_head_grad``
   (the heads' weight gradient as (g^T x)^T), ``ppo.compiled_elu`` (ANN cells)
-  and ``ppo.fused_layer`` (one-hidden-layer cells: the layer and heads as
-  one C kernel, runners/fused_layer.py), with each peer's measured/floor.
+  and ``ppo.fused_layer`` (the last hidden activation and the heads as one C
+  kernel, runners/fused_layer.py: the whole layer for one-layer nets on few
+  inputs), with each peer's measured/floor.
 - **The allocator.** Every column keeps freed memory, as a sweep's job does
   (``executor.keep_freed_memory``, runners/memory.py), so "measured" is what a
   sweep gets. With ``SWEEP_KEEP_FREED_MEMORY=0`` the columns use glibc's
@@ -369,9 +370,10 @@ def main() -> int:
                f"| {1e3 * m['update']:.0f} | {1e3 * m['total']:.0f} | {1e3 * fl['total']:.0f} ({1e3 * fl['flops']:.0f} + "
                f"{1e3 * fl['env']:.0f} + {1e3 * fl['ops']:.0f}) | {ratio:.2f}x | {'met' if ratio <= goal else 'NOT met'} |")
         for name, extra in peers:
-            # The fused layer takes one-layer nets on few inputs (the Ant's 60 are
-            # above runners.fused_layer.MAX_INPUTS: the same path as the default).
-            if (name == "compiled ELU" and net != "ann") or (name == "fused layer" and (len(topo) > 1 or task == "ant")):
+            # The fused layer takes every cell: one-layer nets on few inputs
+            # whole, the rest (the Ant's 60 inputs, deeper nets) for the last
+            # activation and the heads.
+            if name == "compiled ELU" and net != "ann":
                 row += " - |"
                 continue
             p = measure(cell, args.updates, {**base, **extra})

@@ -6,6 +6,11 @@
      W1  [K, D, H], b1 [K, H]     the hidden layer, H a multiple of 8
      W2t [K, O, H], b2 [K, O]     the heads, transposed so that a row is contiguous
      out [K, B, O]
+   The heads variant (fused_heads_*) takes the hidden layer's pre-activation
+   z = b1 + x W1 [K, B, H] as given (a matmul's output, for a net with many
+   inputs or several layers) and computes out = b2 + act(z) W2 and, in the
+   backward, dL/dz [K, B, H] and the heads' weight gradients: the kernel then
+   replaces the activation, its gradient and the skinny head products.
    The backward recomputes the hidden activation instead of reading a stored
    [K, B, H] one, so neither direction ever writes a [B, H] tensor: the
    unfused layer makes about ten passes over such a tensor per minibatch, and
@@ -170,9 +175,10 @@ static inline __attribute__((always_inline)) v8f activation(v8f z, const lif_t *
 }
 
 /* One member's forward; always inlined, so that the calls below with constant
-   D, O and lif compile into loops unrolled over inputs and outputs. */
+   PRE, D, O and lif compile into loops unrolled over inputs and outputs.
+   With PRE, x is the pre-activation z [B, H] itself (D 0, W1 and b1 unused). */
 static inline __attribute__((always_inline)) void forward_member(
-        int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
+        const int PRE, int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
         const float *W2t, const float *b2, float *out, v8f *acc, const lif_t *lif, float *v_new, double *spikes) {
     v8f w1[MAX_D], w2[MAX_O];
     double count = 0.0;
@@ -182,10 +188,11 @@ static inline __attribute__((always_inline)) void forward_member(
         for (int j = 0; j < H; j += 8) {
             for (int d = 0; d < D; ++d) w1[d] = load8(W1 + (int64_t)d * H + j);
             for (int o = 0; o < O; ++o) w2[o] = load8(W2t + (int64_t)o * H + j);
-            v8f bj = load8(b1 + j), fired = splat(0.0f);
+            v8f bj = PRE ? splat(0.0f) : load8(b1 + j), fired = splat(0.0f);
             for (int r = 0; r < rows; ++r) {
                 int64_t n = n0 + r;
-                v8f v, h = activation(hidden(x + n * D, w1, bj, D), lif, n, j, 0, &v);
+                v8f z = PRE ? load8(x + n * H + j) : hidden(x + n * D, w1, bj, D);
+                v8f v, h = activation(z, lif, n, j, 0, &v);
                 if (v_new) store8(v_new + n * H + j, v);
                 if (spikes) fired = fired + h; /* at most ROWS per lane: exact in float */
                 for (int o = 0; o < O; ++o) acc[r * O + o] = fma8(h, w2[o], acc[r * O + o]);
@@ -199,14 +206,18 @@ static inline __attribute__((always_inline)) void forward_member(
     if (spikes) *spikes = count;
 }
 
-/* One member's weight gradients from g = dL/dout [B, O], overwritten. */
+/* One member's weight gradients from g = dL/dout [B, O], overwritten. With
+   PRE (x the pre-activation z [B, H]), dW1 receives dL/dz [B, H] instead and
+   db1 is unused. */
 static inline __attribute__((always_inline)) void backward_member(
-        int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
+        const int PRE, int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
         const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, float *db2, const lif_t *lif) {
     v8f w1[MAX_D], w2[MAX_O], a1[MAX_D], a2[MAX_O];
-    memset(dW1, 0, sizeof(float) * D * H);
     memset(dW2t, 0, sizeof(float) * O * H);
-    memset(db1, 0, sizeof(float) * H);
+    if (!PRE) {
+        memset(dW1, 0, sizeof(float) * D * H);
+        memset(db1, 0, sizeof(float) * H);
+    }
     for (int o = 0; o < O; ++o) {
         double s = 0.0; /* B terms of one column: a double sum keeps it within float rounding of the exact sum */
         for (int n = 0; n < B; ++n) s += g[(int64_t)n * O + o];
@@ -217,31 +228,45 @@ static inline __attribute__((always_inline)) void backward_member(
         for (int j = 0; j < H; j += 8) {
             for (int d = 0; d < D; ++d) { w1[d] = load8(W1 + (int64_t)d * H + j); a1[d] = splat(0.0f); }
             for (int o = 0; o < O; ++o) { w2[o] = load8(W2t + (int64_t)o * H + j); a2[o] = splat(0.0f); }
-            v8f bj = load8(b1 + j), ab = splat(0.0f);
+            v8f bj = PRE ? splat(0.0f) : load8(b1 + j), ab = splat(0.0f);
             for (int r = 0; r < rows; ++r) {
                 int64_t n = n0 + r;
                 const float *xn = x + n * D, *gn = g + n * O;
-                v8f slope, h = activation(hidden(xn, w1, bj, D), lif, n, j, &slope, 0);
+                v8f z = PRE ? load8(x + n * H + j) : hidden(xn, w1, bj, D);
+                v8f slope, h = activation(z, lif, n, j, &slope, 0);
                 v8f dh = splat(0.0f);
                 for (int o = 0; o < O; ++o) {
                     dh = fma8(splat(gn[o]), w2[o], dh);
                     a2[o] = fma8(splat(gn[o]), h, a2[o]);
                 }
                 v8f dz = dh * slope;
+                if (PRE) {
+                    store8(dW1 + n * H + j, dz);
+                    continue;
+                }
                 ab = ab + dz;
                 for (int d = 0; d < D; ++d) a1[d] = fma8(splat(xn[d]), dz, a1[d]);
             }
             for (int d = 0; d < D; ++d) store8(dW1 + (int64_t)d * H + j, load8(dW1 + (int64_t)d * H + j) + a1[d]);
             for (int o = 0; o < O; ++o) store8(dW2t + (int64_t)o * H + j, load8(dW2t + (int64_t)o * H + j) + a2[o]);
-            store8(db1 + j, load8(db1 + j) + ab);
+            if (!PRE) store8(db1 + j, load8(db1 + j) + ab);
         }
     }
 }
 
-/* Every member, the Cartpole shape (4 observations; one action's mean and
-   the value) with its own unrolled copy, every other shape the general
-   loops: the arithmetic, and so the bits, are the same in both. */
+/* Every member. The Cartpole shape (4 observations; one action's mean and
+   the value) and, for PRE, the Cartpole and Ant heads (2 and 9 outputs) have
+   their own unrolled copies, every other shape the general loops: the
+   arithmetic, and so the bits, are the same in all. */
 #define CARTPOLE(D, O) ((D) == 4 && (O) == 2)
+#define DISPATCH(call, PRE, D, O)                                         \
+    do {                                                                  \
+        if (PRE && (O) == 2) call(1, 0, 2);                               \
+        else if (PRE && (O) == 9) call(1, 0, 9);                          \
+        else if (PRE) call(1, 0, O);                                      \
+        else if (CARTPOLE(D, O)) call(0, 4, 2);                           \
+        else call(0, D, O);                                               \
+    } while (0)
 
 /* Member k's view of the LIF operands (in *slot), or NULL for the ANN. */
 static inline const lif_t *member_lif(const lif_t *lif, int k, lif_t *slot) {
@@ -251,13 +276,16 @@ static inline const lif_t *member_lif(const lif_t *lif, int k, lif_t *slot) {
     return slot;
 }
 
+/* PRE: x is z [K, B, H] (D 0). */
 static inline __attribute__((always_inline)) int forward_all(
-        int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
+        const int PRE, int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
         const float *W2t, const float *b2, float *out, const lif_t *lif) {
-    if (D > MAX_D || O > MAX_O || H % 8) return -1;
+    if (D > MAX_D || O > MAX_O || H % 8 || (PRE && D)) return -1;
     v8f acc[ROWS * O]; /* each row's partial head sums, one vector per output */
+    int64_t x_member = (int64_t)B * (PRE ? H : D);
     for (int k = 0; k < K; ++k) {
-        const float *xk = x + (int64_t)k * B * D, *W1k = W1 + (int64_t)k * D * H, *b1k = b1 + (int64_t)k * H;
+        const float *xk = x + k * x_member, *W1k = PRE ? 0 : W1 + (int64_t)k * D * H;
+        const float *b1k = PRE ? 0 : b1 + (int64_t)k * H;
         const float *W2k = W2t + (int64_t)k * O * H, *b2k = b2 + (int64_t)k * O;
         float *outk = out + (int64_t)k * B * O, *v_new = 0;
         double *spikes = 0;
@@ -267,29 +295,30 @@ static inline __attribute__((always_inline)) int forward_all(
             v_new = lif->v_new ? lif->v_new + (int64_t)k * B * H : 0;
             spikes = lif->spikes ? lif->spikes + k : 0;
         }
-        if (CARTPOLE(D, O))
-            forward_member(B, 4, H, 2, xk, W1k, b1k, W2k, b2k, outk, acc, lk, v_new, spikes);
-        else
-            forward_member(B, D, H, O, xk, W1k, b1k, W2k, b2k, outk, acc, lk, v_new, spikes);
+#define FORWARD(P, DD, OO) forward_member(P, B, DD, H, OO, xk, W1k, b1k, W2k, b2k, outk, acc, lk, v_new, spikes)
+        DISPATCH(FORWARD, PRE, D, O);
+#undef FORWARD
     }
     return 0;
 }
 
+/* PRE: x is z [K, B, H] (D 0) and dW1 receives dL/dz [K, B, H]. */
 static inline __attribute__((always_inline)) int backward_all(
-        int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
+        const int PRE, int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
         const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, float *db2, const lif_t *lif) {
-    if (D > MAX_D || O > MAX_O || H % 8) return -1;
+    if (D > MAX_D || O > MAX_O || H % 8 || (PRE && D)) return -1;
+    int64_t x_member = (int64_t)B * (PRE ? H : D), dw1_member = PRE ? (int64_t)B * H : (int64_t)D * H;
     for (int k = 0; k < K; ++k) {
-        const float *xk = x + (int64_t)k * B * D, *gk = g + (int64_t)k * B * O;
-        const float *W1k = W1 + (int64_t)k * D * H, *W2k = W2t + (int64_t)k * O * H, *b1k = b1 + (int64_t)k * H;
-        float *dW1k = dW1 + (int64_t)k * D * H, *dW2k = dW2t + (int64_t)k * O * H;
-        float *db1k = db1 + (int64_t)k * H, *db2k = db2 + (int64_t)k * O;
+        const float *xk = x + k * x_member, *gk = g + (int64_t)k * B * O;
+        const float *W1k = PRE ? 0 : W1 + (int64_t)k * D * H, *W2k = W2t + (int64_t)k * O * H;
+        const float *b1k = PRE ? 0 : b1 + (int64_t)k * H;
+        float *dW1k = dW1 + k * dw1_member, *dW2k = dW2t + (int64_t)k * O * H;
+        float *db1k = PRE ? 0 : db1 + (int64_t)k * H, *db2k = db2 + (int64_t)k * O;
         lif_t slot;
         const lif_t *lk = member_lif(lif, k, &slot);
-        if (CARTPOLE(D, O))
-            backward_member(B, 4, H, 2, xk, W1k, b1k, W2k, gk, dW1k, db1k, dW2k, db2k, lk);
-        else
-            backward_member(B, D, H, O, xk, W1k, b1k, W2k, gk, dW1k, db1k, dW2k, db2k, lk);
+#define BACKWARD(P, DD, OO) backward_member(P, B, DD, H, OO, xk, W1k, b1k, W2k, gk, dW1k, db1k, dW2k, db2k, lk)
+        DISPATCH(BACKWARD, PRE, D, O);
+#undef BACKWARD
     }
     return 0;
 }
@@ -299,14 +328,14 @@ static inline __attribute__((always_inline)) int backward_all(
 /* The ANN: out [K, B, O] = b2 + elu(b1 + x W1) W2. */
 int fused_layer_forward(int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
                         const float *W2t, const float *b2, float *out) {
-    return forward_all(K, B, D, H, O, x, W1, b1, W2t, b2, out, 0);
+    return forward_all(0, K, B, D, H, O, x, W1, b1, W2t, b2, out, 0);
 }
 
 /* Given g = dL/dout [K, B, O], writes dL/dW1 [K, D, H], dL/db1 [K, H],
    dL/dW2t [K, O, H] and dL/db2 [K, O] (overwritten, not accumulated). */
 int fused_layer_backward(int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
                          const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, float *db2) {
-    return backward_all(K, B, D, H, O, x, W1, b1, W2t, g, dW1, db1, dW2t, db2, 0);
+    return backward_all(0, K, B, D, H, O, x, W1, b1, W2t, g, dW1, db1, dW2t, db2, 0);
 }
 
 /* The SNN: out [K, B, O] = b2 + s W2 for the spikes s of one LIF tick (lif_t). */
@@ -314,7 +343,7 @@ int fused_snn_forward(int K, int B, int D, int H, int O, const float *x, const f
                       const float *W2t, const float *b2, const float *v_prev, int64_t v_member, int64_t v_row,
                       float decay, float threshold, int hard, float *out, float *v_new, double *spikes) {
     lif_t lif = {v_prev, v_member, v_row, decay, threshold, 0.0f, hard, RECTANGULAR, v_new, spikes};
-    return forward_all(K, B, D, H, O, x, W1, b1, W2t, b2, out, &lif);
+    return forward_all(0, K, B, D, H, O, x, W1, b1, W2t, b2, out, &lif);
 }
 
 int fused_snn_backward(int K, int B, int D, int H, int O, const float *x, const float *W1, const float *b1,
@@ -323,5 +352,33 @@ int fused_snn_backward(int K, int B, int D, int H, int O, const float *x, const 
                        float *dW1, float *db1, float *dW2t, float *db2) {
     if (kind != RECTANGULAR && kind != POLYNOMIAL) return -1;
     lif_t lif = {v_prev, v_member, v_row, decay, threshold, width, hard, kind, 0, 0};
-    return backward_all(K, B, D, H, O, x, W1, b1, W2t, g, dW1, db1, dW2t, db2, &lif);
+    return backward_all(0, K, B, D, H, O, x, W1, b1, W2t, g, dW1, db1, dW2t, db2, &lif);
+}
+
+/* The heads of a net whose last hidden pre-activation z [K, B, H] is given:
+   out [K, B, O] = b2 + elu(z) W2. */
+int fused_heads_forward(int K, int B, int H, int O, const float *z, const float *W2t, const float *b2, float *out) {
+    return forward_all(1, K, B, 0, H, O, z, 0, 0, W2t, b2, out, 0);
+}
+
+/* Given g = dL/dout [K, B, O], writes dL/dz [K, B, H], dL/dW2t [K, O, H] and dL/db2 [K, O]. */
+int fused_heads_backward(int K, int B, int H, int O, const float *z, const float *W2t, const float *g,
+                         float *dz, float *dW2t, float *db2) {
+    return backward_all(1, K, B, 0, H, O, z, 0, 0, W2t, g, dz, 0, dW2t, db2, 0);
+}
+
+/* The SNN's: out [K, B, O] = b2 + s W2 for the spikes s of one LIF tick of z (lif_t). */
+int fused_snn_heads_forward(int K, int B, int H, int O, const float *z, const float *W2t, const float *b2,
+                            const float *v_prev, int64_t v_member, int64_t v_row, float decay, float threshold,
+                            int hard, float *out, float *v_new, double *spikes) {
+    lif_t lif = {v_prev, v_member, v_row, decay, threshold, 0.0f, hard, RECTANGULAR, v_new, spikes};
+    return forward_all(1, K, B, 0, H, O, z, 0, 0, W2t, b2, out, &lif);
+}
+
+int fused_snn_heads_backward(int K, int B, int H, int O, const float *z, const float *W2t, const float *v_prev,
+                             int64_t v_member, int64_t v_row, float decay, float threshold, int hard, int kind,
+                             float width, const float *g, float *dz, float *dW2t, float *db2) {
+    if (kind != RECTANGULAR && kind != POLYNOMIAL) return -1;
+    lif_t lif = {v_prev, v_member, v_row, decay, threshold, width, hard, kind, 0, 0};
+    return backward_all(1, K, B, 0, H, O, z, 0, 0, W2t, g, dz, 0, dW2t, db2, &lif);
 }

@@ -1,4 +1,4 @@
-"""One hidden layer and the heads as one C kernel: the setting ``ppo.fused_layer``.
+"""A net's last hidden layer and its heads as one C kernel: the setting ``ppo.fused_layer``.
 
 The single-hidden-layer cells of the Cartpole grid (4 inputs, widths up to
 2048, 2 head columns) spend their update in passes over [B, H] activations,
@@ -13,8 +13,16 @@ tensor in the update (the backward recomputes the activation):
   membrane, and ``b2 + s W2`` of its spikes (the heads' readout membrane
   stays in torch), for the settings :func:`snn_supported` names.
 
-Several times faster per update for those cells (bench/bench_roofline.py,
-"fused layer" column).
+Nets it does not take whole (more than :data:`MAX_INPUTS` inputs, or several
+layers: the Ant's cells, Cartpole's deep ones) give it their last layer's
+pre-activation z, a matmul's output, instead: :func:`heads` (ANN) and
+:func:`snn_layer` without ``w1`` compute the activation and the heads from z
+and, backward, dL/dz and the heads' gradients, in place of ATen's activation,
+its gradient and the two skinny head products (the heads are 2 or 9 columns
+wide, where a matmul library runs far below its rate).
+
+Several times faster per update for the wide one-layer cells, up to about 2x
+for the Ant's one-layer ANN (bench/bench_roofline.py, "fused layer" column).
 
 Numerics: the kernel sums in its own fixed order and the ANN's ``exp`` is its
 own polynomial, so results agree with ATen's to float32 rounding
@@ -57,8 +65,15 @@ width 2048 16x / 3.9x / 2.4x / 1.2x."""
 
 
 def takes(obs_dim: int, layers: int, device: torch.device | str) -> bool:
-    """Whether a net with these inputs and hidden layers, on ``device``, takes the kernel."""
-    return layers == 1 and obs_dim <= MAX_INPUTS and torch.device(device).type == "cpu"
+    """Whether a net with these inputs and hidden layers, on ``device``, takes
+    the whole-layer kernel (else, on the CPU, :func:`takes_heads`)."""
+    return layers == 1 and obs_dim <= MAX_INPUTS and takes_heads(device)
+
+
+def takes_heads(device: torch.device | str) -> bool:
+    """Whether a net on ``device`` takes the kernel for its last hidden layer's
+    activation and the heads (:func:`heads`, :func:`snn_layer` from the input current)."""
+    return torch.device(device).type == "cpu"
 
 
 def _flags() -> list[str]:
@@ -117,7 +132,13 @@ def _library(path: str | None = None) -> ctypes.CDLL:
     i64, f = ctypes.c_int64, ctypes.c_float
     lib.fused_snn_forward.argtypes = [i] * 5 + [p] * 6 + [i64, i64, f, f, i, p, p, p]
     lib.fused_snn_backward.argtypes = [i] * 5 + [p] * 5 + [i64, i64, f, f, i, i, f] + [p] * 5
-    for fn in (lib.fused_layer_forward, lib.fused_layer_backward, lib.fused_snn_forward, lib.fused_snn_backward):
+    lib.fused_heads_forward.argtypes = [i] * 4 + [p] * 4
+    lib.fused_heads_backward.argtypes = [i] * 4 + [p] * 6
+    lib.fused_snn_heads_forward.argtypes = [i] * 4 + [p] * 4 + [i64, i64, f, f, i, p, p, p]
+    lib.fused_snn_heads_backward.argtypes = [i] * 4 + [p] * 3 + [i64, i64, f, f, i, i, f] + [p] * 4
+    for fn in (lib.fused_layer_forward, lib.fused_layer_backward, lib.fused_snn_forward, lib.fused_snn_backward,
+               lib.fused_heads_forward, lib.fused_heads_backward, lib.fused_snn_heads_forward,
+               lib.fused_snn_heads_backward):
         fn.restype = i
     return lib
 
@@ -143,50 +164,77 @@ def _padded(t: torch.Tensor, h: int) -> torch.Tensor:
     return torch.nn.functional.pad(t, (0, h - t.shape[-1])).contiguous()
 
 
-def _operands(x, w1, b1, w2, b2):
-    """The kernel's shapes and operands, H padded to the lanes: (k, b, d, h, hp, o, (x, w1, b1, w2^T, b2))."""
-    k, b, d = x.shape
-    h, o = w1.shape[-1], w2.shape[-1]
-    hp = -(-h // LANES) * LANES
-    ops = (x.contiguous(), _padded(w1, hp), _padded(b1.reshape(k, h), hp), _padded(w2.transpose(1, 2), hp),
-           b2.reshape(k, o).contiguous())
-    return k, b, d, h, hp, o, ops
+class _Call:
+    """One kernel call's shapes and operands, H padded to the lanes.
 
+    With ``w1`` given, x is the observation [K, B, D] and the kernel computes
+    the hidden layer itself (entry points ``fused_layer_*`` / ``fused_snn_*``);
+    with ``w1`` and ``b1`` None, x is the hidden pre-activation z [K, B, H]
+    (``fused_heads_*`` / ``fused_snn_heads_*``), and the backward's first
+    gradient is dL/dz instead of dL/dW1 and dL/db1.
+    """
 
-def _checked(rc: int, d: int, o: int) -> None:
-    if rc:
-        raise ValueError(f"fused_layer: shape outside the kernel's limits (inputs {d}, outputs {o})")
+    def __init__(self, x, w1, b1, w2, b2, snn: bool):
+        self.pre = w1 is None
+        self.k, self.b = x.shape[:2]
+        self.h, self.o = (x if self.pre else w1).shape[-1], w2.shape[-1]
+        self.hp = -(-self.h // LANES) * LANES
+        head = (_padded(w2.transpose(1, 2), self.hp), b2.reshape(self.k, self.o).contiguous())
+        if self.pre:
+            self.dims = (self.k, self.b, self.hp, self.o)
+            self.ops = (_padded(x, self.hp), *head)
+        else:
+            self.dims = (self.k, self.b, x.shape[-1], self.hp, self.o)
+            self.ops = (x.contiguous(), _padded(w1, self.hp), _padded(b1.reshape(self.k, self.h), self.hp), *head)
+        self.name = {(False, False): "fused_layer", (True, False): "fused_snn",
+                     (False, True): "fused_heads", (True, True): "fused_snn_heads"}[snn, self.pre]
 
+    def entry(self, library, direction: str):
+        return getattr(_library(library), f"{self.name}_{direction}")
 
-def _grad_buffers(w1p, b1p, w2t):
-    """Empty dW1, db1, dW2^T, db2 for the kernel's backward to overwrite."""
-    return (torch.empty_like(w1p), torch.empty_like(b1p), torch.empty_like(w2t),
-            torch.empty(w2t.shape[0], w2t.shape[1], dtype=w2t.dtype))
+    def checked(self, rc: int) -> None:
+        if rc:
+            raise ValueError(f"fused_layer: shape outside the kernel's limits (dims {self.dims})")
 
+    def grad_buffers(self, saved):
+        """Empty gradients for the backward to overwrite: (dz,) or (dW1, db1), then dW2^T, db2."""
+        w2t = saved[-1]
+        first = (torch.empty_like(saved[0]),) if self.pre else (torch.empty_like(saved[1]), torch.empty_like(saved[2]))
+        return (*first, torch.empty_like(w2t), torch.empty(w2t.shape[0], w2t.shape[1], dtype=w2t.dtype))
 
-def _weight_grads(dw1, db1, dw2t, db2, h):
-    """The kernel's gradients in the parameters' shapes, padding lanes dropped."""
-    return dw1[..., :h], db1[:, None, :h], dw2t[..., :h].transpose(1, 2), db2[:, None, :]
+    def grads(self, buffers):
+        """The gradients of (x, w1, b1, w2, b2) in their shapes, padding lanes dropped."""
+        h = self.h
+        *first, dw2t, db2 = buffers
+        head = (dw2t[..., :h].transpose(1, 2), db2[:, None, :])
+        if self.pre:
+            return (first[0][..., :h], None, None, *head)
+        return (None, first[0][..., :h], first[1][:, None, :h], *head)
 
 
 class _FusedLayer(torch.autograd.Function):
     @staticmethod
     def forward(ctx, x, w1, b1, w2, b2, library):
-        k, b, d, h, hp, o, ops = _operands(x, w1, b1, w2, b2)
-        out = torch.empty(k, b, o, dtype=x.dtype)
-        _checked(_library(library).fused_layer_forward(k, b, d, hp, o, *map(_ptr, (*ops, out))), d, o)
-        ctx.save_for_backward(*ops[:4])
-        ctx.h, ctx.library = h, library
+        call = _Call(x, w1, b1, w2, b2, snn=False)
+        out = torch.empty(call.k, call.b, call.o, dtype=x.dtype)
+        call.checked(call.entry(library, "forward")(*call.dims, *map(_ptr, (*call.ops, out))))
+        ctx.save_for_backward(*call.ops[:-1])
+        ctx.call, ctx.library = call, library
         return out
 
     @staticmethod
     def backward(ctx, grad):
-        x, w1p, b1p, w2t = ctx.saved_tensors
-        k, b, d = x.shape
-        grads = _grad_buffers(w1p, b1p, w2t)
-        _library(ctx.library).fused_layer_backward(
-            k, b, d, w1p.shape[-1], w2t.shape[1], *map(_ptr, (x, w1p, b1p, w2t, grad.contiguous(), *grads)))
-        return (None, *_weight_grads(*grads, ctx.h), None)
+        call, saved = ctx.call, ctx.saved_tensors
+        buffers = call.grad_buffers(saved)
+        call.entry(ctx.library, "backward")(*call.dims, *map(_ptr, (*saved, grad.contiguous(), *buffers)))
+        return (*call.grads(buffers), None)
+
+
+def _check(x, *tensors, what: str = "the input must not need a gradient (it is the observation)"):
+    if x.requires_grad and what:
+        raise ValueError(f"fused_layer: {what}")
+    if any(t is not None and (t.device.type != "cpu" or t.dtype != torch.float32) for t in (x, *tensors)):
+        raise ValueError("fused_layer: float32 CPU tensors only")
 
 
 def layer(x: torch.Tensor, w1: torch.Tensor, b1: torch.Tensor, w2: torch.Tensor, b2: torch.Tensor,
@@ -197,46 +245,53 @@ def layer(x: torch.Tensor, w1: torch.Tensor, b1: torch.Tensor, w2: torch.Tensor,
     b2 [K, 1, O] -> [K, B, O]; float32 CPU tensors. ``library``: a built
     library's path (tests compare builds), else :func:`build`'s.
     """
-    if x.requires_grad:
-        raise ValueError("fused_layer: the input must not need a gradient (it is the observation)")
-    if any(t.device.type != "cpu" or t.dtype != torch.float32 for t in (x, w1, b1, w2, b2)):
-        raise ValueError("fused_layer: float32 CPU tensors only")
+    _check(x, w1, b1, w2, b2)
     return _FusedLayer.apply(x, w1, b1, w2, b2, library)
+
+
+def heads(z: torch.Tensor, w2: torch.Tensor, b2: torch.Tensor, library: str | None = None) -> torch.Tensor:
+    """b2 + elu(z) @ w2 in one kernel, for a net the whole-layer kernel does not take.
+
+    z [K, B, H] the last hidden layer's pre-activation (a matmul's output,
+    differentiable), w2 [K, H, O], b2 [K, 1, O] -> [K, B, O]. The backward
+    gives dL/dz, dL/dw2 and dL/db2 without a stored elu(z), an ELU gradient
+    pass or the skinny head products.
+    """
+    _check(z, w2, b2, what="")
+    return _FusedLayer.apply(z, None, None, w2, b2, library)
 
 
 SNN_SURROGATES = {"rectangular": 0, "polynomial": 1}
 """The surrogates the SNN kernel computes (fused_layer.c's enum); the others run unfused."""
 
 
-def _snn_args(x, w1, b1, w2, b2, v_prev):
-    """:func:`_operands` and the membrane, padded like H where needed: (..., v_prev, its strides)."""
-    k, b, d, h, hp, o, ops = _operands(x, w1, b1, w2, b2)
-    if hp != h or v_prev.stride(-1) != 1:
-        v_prev = _padded(v_prev, hp)  # zero membranes in the padding lanes never spike
-    return k, b, d, h, hp, o, ops, v_prev, v_prev.stride(0), v_prev.stride(1)
+def _membrane(call: _Call, v_prev: torch.Tensor) -> tuple[torch.Tensor, int, int]:
+    """The previous membrane, padded like H where needed, and its member and row strides."""
+    if call.hp != call.h or v_prev.stride(-1) != 1:
+        v_prev = _padded(v_prev, call.hp)  # zero membranes in the padding lanes never spike
+    return v_prev, v_prev.stride(0), v_prev.stride(1)
 
 
 class _FusedSNN(torch.autograd.Function):
     @staticmethod
     def forward(ctx, x, w1, b1, w2, b2, v_prev, consts, library):
-        k, b, d, h, hp, o, ops, vp, v_member, v_row = _snn_args(x, w1, b1, w2, b2, v_prev)
+        call = _Call(x, w1, b1, w2, b2, snn=True)
+        vp, v_member, v_row = _membrane(call, v_prev)
         decay, threshold, hard, kind, width = consts
-        out = torch.empty(k, b, o, dtype=x.dtype)
-        _checked(_library(library).fused_snn_forward(k, b, d, hp, o, *map(_ptr, ops), _ptr(vp), v_member, v_row,
-                                                     decay, threshold, hard, _ptr(out), None, None), d, o)
-        ctx.save_for_backward(*ops[:4], vp)
-        ctx.h, ctx.strides, ctx.consts, ctx.library = h, (v_member, v_row), consts, library
+        out = torch.empty(call.k, call.b, call.o, dtype=x.dtype)
+        call.checked(call.entry(library, "forward")(*call.dims, *map(_ptr, call.ops), _ptr(vp), v_member, v_row,
+                                                    decay, threshold, hard, _ptr(out), None, None))
+        ctx.save_for_backward(*call.ops[:-1], vp)
+        ctx.call, ctx.strides, ctx.consts, ctx.library = call, (v_member, v_row), consts, library
         return out
 
     @staticmethod
     def backward(ctx, grad):
-        x, w1p, b1p, w2t, vp = ctx.saved_tensors
-        k, b, d = x.shape
-        grads = _grad_buffers(w1p, b1p, w2t)
-        _library(ctx.library).fused_snn_backward(k, b, d, w1p.shape[-1], w2t.shape[1],
-                                                 *map(_ptr, (x, w1p, b1p, w2t, vp)), *ctx.strides, *ctx.consts,
-                                                 _ptr(grad.contiguous()), *map(_ptr, grads))
-        return (None, *_weight_grads(*grads, ctx.h), None, None, None)
+        call, (*saved, vp) = ctx.call, ctx.saved_tensors
+        buffers = call.grad_buffers(saved)
+        call.entry(ctx.library, "backward")(*call.dims, *map(_ptr, (*saved, vp)), *ctx.strides, *ctx.consts,
+                                            _ptr(grad.contiguous()), *map(_ptr, buffers))
+        return (*call.grads(buffers), None, None, None)
 
 
 def snn_supported(cfg) -> bool:
@@ -246,34 +301,40 @@ def snn_supported(cfg) -> bool:
             and not any(torch.is_tensor(c) for c in (cfg.decay, cfg.threshold, cfg.width)))
 
 
-def snn_layer(x: torch.Tensor, w1: torch.Tensor, b1: torch.Tensor, w2: torch.Tensor, b2: torch.Tensor,
-              v_prev: torch.Tensor, cfg, need_state: bool = False, count: bool = False, library: str | None = None):
-    """One tick of an SNN's single LIF hidden layer and the heads' input current.
+def snn_layer(x: torch.Tensor, w1: torch.Tensor | None, b1: torch.Tensor | None, w2: torch.Tensor,
+              b2: torch.Tensor, v_prev: torch.Tensor, cfg, need_state: bool = False, count: bool = False,
+              library: str | None = None):
+    """One tick of an SNN's last LIF hidden layer and the heads' input current.
 
-    x [K, B, D] and v_prev [K, B, H] (the hidden membranes: data, may be a
-    slice of the state), w1 [K, D, H], b1 [K, 1, H], w2 [K, H, O], b2 [K, 1, O];
-    ``cfg`` the LIF settings (:func:`snn_supported`). Returns (current [K, B, O],
-    the new membranes [K, B, H] if ``need_state`` else None, each member's
-    spike count [K] if ``count`` else None). With gradients enabled only the
-    current is differentiable, so then neither extra may be asked for.
+    x [K, B, D] the observation (no gradient) with w1 [K, D, H], b1 [K, 1, H]
+    for a single-layer net; or, with w1 and b1 None, x the last layer's input
+    current z [K, B, H] (a matmul's output, differentiable). v_prev [K, B, H]
+    the layer's membranes (data, may be a slice of the state), w2 [K, H, O],
+    b2 [K, 1, O]; ``cfg`` the LIF settings (:func:`snn_supported`). Returns
+    (current [K, B, O], the new membranes [K, B, H] if ``need_state`` else
+    None, each member's spike count [K] if ``count`` else None). With
+    gradients enabled only the current is differentiable, so then neither
+    extra may be asked for.
     """
-    if x.requires_grad or v_prev.requires_grad:
+    pre = w1 is None
+    if (x.requires_grad and not pre) or v_prev.requires_grad:
         raise ValueError("fused_layer: the observation and the previous membrane must not need a gradient")
+    _check(x, w1, b1, w2, b2, what="")
     if not snn_supported(cfg):
         raise ValueError(f"fused_layer: no SNN kernel for ticks={cfg.ticks}, surrogate={cfg.surrogate} "
                          "or tensor-valued LIF constants")
     consts = (float(cfg.decay), float(cfg.threshold), int(cfg.reset == "hard"), SNN_SURROGATES[cfg.surrogate],
               float(cfg.width))
-    if torch.is_grad_enabled() and any(t.requires_grad for t in (w1, b1, w2, b2)):
+    if torch.is_grad_enabled() and any(t is not None and t.requires_grad for t in (x, w1, b1, w2, b2)):
         if need_state or count:
             raise ValueError("fused_layer: the new membrane and spike counts carry no gradient; ask for them without one")
         return _FusedSNN.apply(x, w1, b1, w2, b2, v_prev, consts, library), None, None
-    k, b, d, h, hp, o, ops, vp, v_member, v_row = _snn_args(x, w1.detach(), b1.detach(), w2.detach(), b2.detach(),
-                                                            v_prev)
-    out = torch.empty(k, b, o, dtype=x.dtype)
-    v_new = torch.empty(k, b, hp, dtype=x.dtype) if need_state else None
-    spikes = torch.empty(k, dtype=torch.float64) if count else None
-    _checked(_library(library).fused_snn_forward(k, b, d, hp, o, *map(_ptr, ops), _ptr(vp), v_member, v_row,
-                                                 *consts[:3], _ptr(out), v_new.data_ptr() if need_state else None,
-                                                 spikes.data_ptr() if count else None), d, o)
-    return out, (v_new[..., :h] if need_state else None), (spikes.to(x.dtype) if count else None)
+    call = _Call(*(t if t is None else t.detach() for t in (x, w1, b1, w2, b2)), snn=True)
+    vp, v_member, v_row = _membrane(call, v_prev)
+    out = torch.empty(call.k, call.b, call.o, dtype=x.dtype)
+    v_new = torch.empty(call.k, call.b, call.hp, dtype=x.dtype) if need_state else None
+    spikes = torch.empty(call.k, dtype=torch.float64) if count else None
+    call.checked(call.entry(library, "forward")(*call.dims, *map(_ptr, call.ops), _ptr(vp), v_member, v_row,
+                                                *consts[:3], _ptr(out), v_new.data_ptr() if need_state else None,
+                                                spikes.data_ptr() if count else None))
+    return out, (v_new[..., :call.h] if need_state else None), (spikes.to(x.dtype) if count else None)

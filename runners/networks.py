@@ -167,15 +167,18 @@ class ANN(ActorCritic):
     """Linear + ELU hidden layers, linear heads. Carries no state."""
 
     def forward(self, obs: torch.Tensor, state: torch.Tensor, need_state: bool = True):
-        if self.fused_layer and fused_layer.takes(self.obs_dim, len(self.trunk), obs.device):
+        fused = self.fused_layer and fused_layer.takes_heads(obs.device)
+        if fused and fused_layer.takes(self.obs_dim, len(self.trunk), obs.device):
             out = fused_layer.layer(obs, self.trunk[0].weight, self.trunk[0].bias, *self.head_params())
             return out[..., :self.act_dim], out[..., self.act_dim], state if need_state else None
         x = obs
-        for layer in self.trunk:
+        for layer in self.trunk[:-1]:
             # In place on the fresh affine output: no second [K, B, H] buffer,
             # and autograd takes the ELU gradient from its output.
             x = dense_kernels.elu(layer(x), compiled=self.compiled_elu)
-        out = self.heads(x)
+        z = self.trunk[-1](x)
+        out = fused_layer.heads(z, *self.head_params()) if fused else self.heads(
+            dense_kernels.elu(z, compiled=self.compiled_elu))
         return out[..., :self.act_dim], out[..., self.act_dim], state if need_state else None
 
 
@@ -220,33 +223,45 @@ class SNN(ActorCritic):
     def forward(self, obs: torch.Tensor, state: torch.Tensor, need_state: bool = True):
         vs = list(torch.split(state, self.splits, dim=-1))
         n = len(self.trunk)
-        if self._fused_tick(obs, vs[0], need_state):
-            counting = self.spike_sums is not None
-            current, v_hidden, spikes = fused_layer.snn_layer(
-                obs, self.trunk[0].weight, self.trunk[0].bias, *self.head_params(), vs[0], self.cfg,
+        if self._fused_tick(vs[n - 1], need_state):
+            # The last hidden layer's tick and the heads' current in the kernel:
+            # from the observation for one layer on few inputs, else from the
+            # input current the layers before it give.
+            x = obs
+            for i, layer in enumerate(self.trunk[:-1]):
+                x, vs[i] = self.lif(layer(x), vs[i])
+                self._count(i, x)
+            whole = fused_layer.takes(self.obs_dim, n, obs.device)
+            w1, b1 = (self.trunk[0].weight, self.trunk[0].bias) if whole else (None, None)
+            counting, v_last = self.spike_sums is not None, vs[n - 1]
+            current, vs[n - 1], spikes = fused_layer.snn_layer(
+                x if whole else self.trunk[-1](x), w1, b1, *self.head_params(), v_last, self.cfg,
                 need_state=need_state, count=counting)
             if counting:
-                self.spike_sums[:, 0] += spikes / vs[0][0].numel()
+                self.spike_sums[:, n - 1] += spikes / v_last[0].numel()
                 self.spike_ticks += 1
             out, vs[n] = self.readout(current, vs[n])
-            return (out[..., :self.act_dim], out[..., self.act_dim],
-                    torch.cat([v_hidden, vs[n]], dim=-1) if need_state else None)
+            return out[..., :self.act_dim], out[..., self.act_dim], torch.cat(vs, dim=-1) if need_state else None
         for _ in range(self.cfg.ticks):
             x = obs
             for i, layer in enumerate(self.trunk):
                 x, vs[i] = self.lif(layer(x), vs[i])
-                if self.spike_sums is not None:
-                    self.spike_sums[:, i] += x.detach().mean(dim=(-2, -1))
+                self._count(i, x)
             if self.spike_sums is not None:
                 self.spike_ticks += 1
             out, vs[n] = self.readout(self.heads(x), vs[n])
         return out[..., :self.act_dim], out[..., self.act_dim], torch.cat(vs, dim=-1) if need_state else None
 
-    def _fused_tick(self, obs: torch.Tensor, v_prev: torch.Tensor, need_state: bool) -> bool:
-        """Whether ``ppo.fused_layer`` computes this tick: one hidden layer on
-        few inputs on the CPU (:func:`fused_layer.takes`), settings the kernel
-        has, and no gradient through the membrane
-        (a rollout step, or an update step whose new state is not used)."""
-        return (self.fused_layer and fused_layer.takes(self.obs_dim, len(self.trunk), obs.device)
-                and fused_layer.snn_supported(self.cfg) and not v_prev.requires_grad
+    def _count(self, i: int, spikes: torch.Tensor) -> None:
+        """While counting, add hidden layer i's mean spike per neuron of this tick."""
+        if self.spike_sums is not None:
+            self.spike_sums[:, i] += spikes.detach().mean(dim=(-2, -1))
+
+    def _fused_tick(self, v_last: torch.Tensor, need_state: bool) -> bool:
+        """Whether ``ppo.fused_layer`` computes the last hidden layer's tick and
+        the heads' current: a CPU run, settings the kernel has, and no gradient
+        through the membranes (a rollout step, or an update step whose new
+        state is not used)."""
+        return (self.fused_layer and fused_layer.takes_heads(v_last.device)
+                and fused_layer.snn_supported(self.cfg) and not v_last.requires_grad
                 and not (need_state and torch.is_grad_enabled()))

@@ -176,18 +176,20 @@ class PPOConfig:
     (Cartpole), possibly not with more actions (Ant), so off by default;
     several times faster for the wide single-layer cells."""
     fused_layer: bool = False
-    """Nets with one hidden layer on the CPU: the layer (affine + ELU, or affine
-    + LIF for one tick) and the heads' product, forward and weight gradient,
-    as one C kernel built with the system's compiler (runners/fused_layer.py)
-    that never writes a [batch, width] tensor in the update. Within float32
-    rounding of ATen's path (its own exp and summation order) but not the same
-    bits, so off by default; several times faster per update for Cartpole's
-    wide single-layer cells. Nets with more than 32 inputs (the Ant's 60,
-    where it would be slower: runners/fused_layer.MAX_INPUTS), deeper nets,
-    GPU runs, SNN settings the kernel lacks (ticks > 1, the
-    sigmoid and gaussian surrogates, learnable LIF constants) and steps whose
-    membrane carries a gradient (bptt > 1) take the usual path
-    (bench/bench_roofline.py)."""
+    """CPU runs: a net's last hidden activation (ELU, or one LIF tick) and the
+    heads' product, forward and weight gradient, as one C kernel built with
+    the system's compiler (runners/fused_layer.py). One-layer nets on at most
+    32 inputs (Cartpole's) take their whole layer in it and never write a
+    [batch, width] tensor in the update; other nets (the Ant's 60 inputs,
+    deeper nets) keep ATen's matmuls for their layers and take the last
+    activation and the heads in it, which replaces an ELU pass, its gradient
+    pass and the skinny head products. Within float32 rounding of ATen's path
+    (its own exp and summation order) but not the same bits, so off by
+    default; faster per update for every cell it applies to (several times
+    for Cartpole's wide single-layer cells). GPU runs, SNN settings the
+    kernel lacks (ticks > 1, the sigmoid and gaussian surrogates, learnable
+    LIF constants) and steps whose membrane carries a gradient (bptt > 1)
+    take the usual path (bench/bench_roofline.py)."""
 
 
 @dataclass

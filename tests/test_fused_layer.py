@@ -5,7 +5,8 @@ as ATen's own float32 path, for the Cartpole grid's shapes, stacked members
 and widths that are not a multiple of the kernel's 8 lanes. SNN: against the
 unfused LIF model (ATen, float32), the same spikes and the gradient to float32
 rounding, both resets and both surrogates it has, the membrane as a slice of
-the state. Both: the same bits at two ISA levels; a clear error without a
+the state. Deeper nets and many inputs: the heads kernel (the last layer's
+activation and the heads from a given pre-activation) likewise. Both: the same bits at two ISA levels; a clear error without a
 compiler; real runs with the setting."""
 from __future__ import annotations
 
@@ -100,36 +101,75 @@ def test_rejects_an_input_that_needs_a_gradient():
         fused_layer.layer(x.requires_grad_(), *params)
 
 
+def _close(ref, ours, rel=1e-5):
+    for a, b in zip(ref, ours):
+        assert a.shape == b.shape
+        assert a.numel() == 0 or (a - b).abs().max() <= rel * a.abs().max()
+
+
 @needs_cc
-def test_whole_model_uses_it_for_one_layer_only():
-    """A one-layer ANN's gradients to float32 rounding of ATen's path; a deeper
-    ANN ignores the setting, bit for bit."""
-    for topology, exact in (([2048], False), ([64, 64], True)):
+@pytest.mark.parametrize("shape", [(1, 8192, 256, 9), (2, 1000, 100, 2), (3, 513, 6, 9)])
+def test_heads_as_close_to_float64_as_atens_float32(shape):
+    """The heads kernel from a given pre-activation z (nets with many inputs or
+    several layers): its output, dL/dz and the heads' gradients against the
+    float64 result, at most a few times ATen float32's error, over the Ant's
+    heads (8 actions + value), Cartpole's, members and ragged widths."""
+    k, b, h, o = shape
+    g = torch.Generator().manual_seed(h)
+    z, w2, b2 = torch.randn(k, b, h, generator=g), torch.randn(k, h, o, generator=g) / h ** 0.5, \
+        torch.randn(k, 1, o, generator=g)
+    grad = torch.randn(k, b, o, generator=g)
+
+    def run(fn, dtype):
+        leaves = [t.to(dtype, copy=True).requires_grad_() for t in (z, w2, b2)]
+        out = fn(*leaves)
+        out.backward(grad.to(dtype))
+        return [out.detach(), *(t.grad for t in leaves)]
+
+    def aten(z, w2, b2):
+        return torch.baddbmm(b2, torch.nn.functional.elu(z), w2)
+
+    exact, ours, ref = run(aten, torch.float64), run(fused_layer.heads, torch.float32), run(aten, torch.float32)
+    for name, e, f, a in zip(["out", "z", "w2", "b2"], exact, ours, ref):
+        assert f.shape == e.shape, name
+        scale = e.abs().max().item()
+        assert (f.double() - e).abs().max() <= max(4 * (a.double() - e).abs().max().item(), 1e-6 * scale), name
+
+
+@needs_cc
+def test_every_ann_takes_it_whole_or_for_its_heads():
+    """A one-layer ANN on few inputs (the whole-layer kernel) and a deeper one
+    (its last activation and the heads in the kernel): gradients within float32
+    rounding of ATen's path."""
+    assert fused_layer.takes(4, 1, "cpu") and not fused_layer.takes(4, 2, "cpu") and fused_layer.takes_heads("cpu")
+    for topology in ([2048], [64, 64], [6, 6, 6, 6]):
         old = _model("ann", topology, 1, members=2)
         new = _model("ann", topology, 1, members=2, fused_layer=True)
         new.load_state_dict(old.state_dict())
         inputs = _inputs(old, 8192, 1)
-        for a, b in zip(_grads(old, *inputs), _grads(new, *inputs)):
-            if exact:
-                assert torch.equal(a, b)
-            else:
-                assert (a - b).abs().max() <= 1e-5 * a.abs().max()
+        _close(_grads(old, *inputs), _grads(new, *inputs))
 
 
-def test_many_inputs_take_the_usual_path():
-    """More inputs than MAX_INPUTS (the Ant's 60, where the kernel is slower):
-    both nets ignore the setting, bit for bit."""
-    assert not fused_layer.takes(60, 1, "cpu") and fused_layer.takes(4, 1, "cpu")
+@needs_cc
+@pytest.mark.parametrize("topology", [[256], [64, 64, 64, 64]])
+def test_many_inputs_take_the_heads_kernel(topology):
+    """More inputs than MAX_INPUTS (the Ant's 60, where the whole-layer kernel
+    would be slower): ATen's matmul forms the layer, the kernel its activation
+    and the heads, for both nets; the rollout's outputs (with the new state)
+    and the update's gradients to float32 rounding of the usual path."""
+    assert not fused_layer.takes(60, 1, "cpu")
     g = torch.Generator().manual_seed(7)
     obs, weights = torch.randn(1, 512, 60, generator=g), torch.randn(1, 512, 9, generator=g)
     for net in (ANN, SNN):
-        old, new = (net(1, 60, 8, [256], member_generators([0], "cpu", salt=2), *([SNNConfig()] if net is SNN else []))
-                    for _ in range(2))
+        old, new = (net(1, 60, 8, topology, member_generators([0], "cpu", salt=2),
+                        *([SNNConfig()] if net is SNN else [])) for _ in range(2))
         new.fused_layer = True
         new.load_state_dict(old.state_dict())
-        state = old.initial_state(512, "cpu")
-        for a, b in zip(_snn_grads(old, obs, state, weights), _snn_grads(new, obs, state, weights)):
-            assert torch.equal(a, b)
+        state = torch.rand(1, 512, old.state_size, generator=g) - 0.2
+        with torch.no_grad():
+            ref, ours = old(obs, state), new(obs, state)
+        _close([t for t in ref if t is not None], [t for t in ours if t is not None])
+        _close(_snn_grads(old, obs, state, weights), _snn_grads(new, obs, state, weights))
 
 
 def _snn_grads(model, obs, state, weights):
@@ -142,12 +182,14 @@ def _snn_grads(model, obs, state, weights):
 
 @needs_cc
 @pytest.mark.parametrize("reset,surrogate", [("hard", "rectangular"), ("soft", "polynomial")])
-@pytest.mark.parametrize("width,members", [(2048, 1), (100, 2), (6, 3)])
-def test_snn_tick_against_the_unfused_lif(reset, surrogate, width, members):
-    """A one-layer SNN: the rollout's forward (new state, spike rates) and the
-    update's gradient, fused against the unfused model on the same state."""
+@pytest.mark.parametrize("topology,members", [([2048], 1), ([100], 2), ([6], 3), ([64, 64], 2), ([16, 16, 16, 16], 1)])
+def test_snn_tick_against_the_unfused_lif(reset, surrogate, topology, members):
+    """One-layer SNNs (the whole-layer kernel) and deeper ones (the last
+    layer's tick and the heads in the kernel): the rollout's forward (new
+    state, spike rates) and the update's gradient, fused against the unfused
+    model on the same state."""
     cfg = {"reset": reset, "surrogate": surrogate}
-    old, new = (_model("snn", [width], 1, members=members, **kernels) for kernels in ({}, {"fused_layer": True}))
+    old, new = (_model("snn", topology, 1, members=members, **kernels) for kernels in ({}, {"fused_layer": True}))
     old.cfg = new.cfg = old.lif.cfg = new.lif.cfg = old.readout.cfg = new.readout.cfg = SNNConfig(**cfg)
     new.load_state_dict(old.state_dict())
     obs, state, weights = _inputs(old, 8192, 1)
@@ -157,10 +199,8 @@ def test_snn_tick_against_the_unfused_lif(reset, surrogate, width, members):
     with torch.no_grad():
         ref, ours = old(obs, state), new(obs, state)
     assert torch.equal(old.take_spike_rates(), new.take_spike_rates())
-    for a, b in zip(ref, ours):
-        assert (a - b).abs().max() <= 1e-5 * a.abs().max()
-    for a, b in zip(_snn_grads(old, obs, state, weights), _snn_grads(new, obs, state, weights)):
-        assert (a - b).abs().max() <= 1e-5 * a.abs().max()
+    _close(ref, ours)
+    _close(_snn_grads(old, obs, state, weights), _snn_grads(new, obs, state, weights))
 
 
 @needs_cc
@@ -178,11 +218,12 @@ def test_snn_settings_without_a_kernel_run_unfused():
 
 @needs_cc
 @pytest.mark.parametrize("net", ["ann", "snn"])
-def test_a_run_with_the_setting_trains_and_repeats(net):
-    """Two updates of a Cartpole [16] net through the real trainer, twice: finite
-    and the same bits."""
+@pytest.mark.parametrize("topology", [[16], [8, 8]])
+def test_a_run_with_the_setting_trains_and_repeats(net, topology):
+    """Two updates of a Cartpole net (the whole-layer kernel, and the heads
+    kernel) through the real trainer, twice: finite and the same bits."""
     def run(fused):
-        spec = RunSpec.from_dict({"task": "cartpole", "net": net, "topology": [16], "member_seeds": [0, 1],
+        spec = RunSpec.from_dict({"task": "cartpole", "net": net, "topology": topology, "member_seeds": [0, 1],
                                   "ppo": {"envs": 64, "updates": 2, "eval_envs": 4, "fused_layer": fused}})
         agent = build_agent(spec, 4, 1, torch.device("cpu"))
         assert agent.model.fused_layer is fused
