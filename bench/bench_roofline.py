@@ -184,16 +184,28 @@ class Job:
 
 
 def measure(cell: str, updates: int, ppo_extra: dict | None = None) -> dict[str, float]:
-    job = Job(cell, ppo_extra)
-    job.update()  # warm-up: allocations, compiled kernels
-    rows, loads = [], []
+    return measure_side_by_side(cell, updates, [ppo_extra])[0]
+
+
+def measure_side_by_side(cell: str, updates: int, variants: list[dict | None]) -> list[dict[str, float]]:
+    """Each variant's medians (CPU-s of env, rollout, update; total; mean load)
+    over ``updates`` timed updates after a warm-up, the variants' updates taken
+    in turn, so that a change of load in the run falls on all of them alike."""
+    jobs = [Job(cell, extra) for extra in variants]
+    for job in jobs:
+        job.update()  # warm-up: allocations, compiled kernels
+    rows, loads = [[] for _ in jobs], [[] for _ in jobs]
     for _ in range(updates):
-        loads.append(os.getloadavg()[0])
-        rows.append(job.update())
-    out = {k: statistics.median(r[k] for r in rows) for k in rows[0]}
-    out["total"] = out["env"] + out["rollout"] + out["update"]
-    out["load"] = statistics.mean(loads)
-    return out
+        for job, r, load in zip(jobs, rows, loads):
+            load.append(os.getloadavg()[0])
+            r.append(job.update())
+    outs = []
+    for r, load in zip(rows, loads):
+        out = {k: statistics.median(x[k] for x in r) for k in r[0]}
+        out["total"] = out["env"] + out["rollout"] + out["update"]
+        out["load"] = statistics.mean(load)
+        outs.append(out)
+    return outs
 
 
 UNFUSED = {"fused": False}
@@ -362,21 +374,24 @@ def main() -> int:
     results, speedups, peer_ratios = {}, {name: [] for name, _ in peers}, []
     for cell in measured_cells:
         task, net, topo = parse(cell)
-        m, fl = measure(cell, args.updates, base), floor(cell)
+        # The compiled ELU is the ANN's; the fused layer takes every cell: one-layer
+        # nets on few inputs whole, the rest (the Ant's 60 inputs, deeper nets)
+        # for the last activation and the heads.
+        cell_peers = [(name, extra) for name, extra in peers if not (name == "compiled ELU" and net != "ann")]
+        m, *measured = measure_side_by_side(cell, args.updates, [base, *({**base, **e} for _, e in cell_peers)])
+        fl = floor(cell)
         results[cell] = m
         ratio = m["total"] / fl["total"]
         goal = GOAL_CELL if task == "cartpole" else GOAL_ANT
         row = (f"| {label(cell)} | {fl['gflop']:.2f} | {fl['n_ops']:,} | {1e3 * m['env']:.0f} | {1e3 * m['rollout']:.0f} "
                f"| {1e3 * m['update']:.0f} | {1e3 * m['total']:.0f} | {1e3 * fl['total']:.0f} ({1e3 * fl['flops']:.0f} + "
                f"{1e3 * fl['env']:.0f} + {1e3 * fl['ops']:.0f}) | {ratio:.2f}x | {'met' if ratio <= goal else 'NOT met'} |")
-        for name, extra in peers:
-            # The fused layer takes every cell: one-layer nets on few inputs
-            # whole, the rest (the Ant's 60 inputs, deeper nets) for the last
-            # activation and the heads.
-            if name == "compiled ELU" and net != "ann":
+        by_name = {name: p for (name, _), p in zip(cell_peers, measured)}
+        for name, _ in peers:
+            if name not in by_name:
                 row += " - |"
                 continue
-            p = measure(cell, args.updates, {**base, **extra})
+            p = by_name[name]
             speedups[name].append((cell, m["update"] / p["update"]))
             peer_ratios.append((name, cell, p["total"] / fl["total"], m["total"] / p["total"]))
             row += f" {1e3 * p['update']:.0f} ({m['update'] / p['update']:.2f}x) |"

@@ -56,7 +56,7 @@ QUICK: dict[str, list[str]] = {
     "bench_tracking.py": ["--members", "4", "--samples", "100", "--skip-grid"],
     "bench_skrl.py": ["--seeds", "5", "--compile"],  # minutes; 5 seeds give the timing, not the returns
     "bench_grid_cost.py": ["--quick"],
-    "bench_roofline.py": ["--quick"],
+    "bench_roofline.py": ["--quick", "--updates", "3"],
     "bench_coschedule.py": ["--quick", "--updates", "1"],
     "bench_update_ops.py": ["--peer", "b76ca24", "--updates", "2"],
     "bench_ant_blowups.py": ["--envs", "64", "--steps", "500"],
