@@ -45,7 +45,8 @@ times are wall seconds beside another worker.
                                    [--ppo KEY=VALUE ...] [--no-peers] [--ledger PATH]
 
 ``--quick`` measures a representative subset (a small ANN, a mid SNN, a
-FLOP-bound deep ANN and the widest Cartpole cells, and the smallest Ant cell)
+FLOP-bound deep ANN and the widest Cartpole cells; the Ant's one-layer ANN
+and SNN and its two-layer ANN)
 in a few minutes on an idle machine; the floors and the ledger comparison
 still cover every Cartpole cell.
 """
@@ -86,7 +87,7 @@ SEEDS_PER_CELL = 20
 GOAL_CELL, GOAL_GRID, GOAL_ANT = 1.5, 1.3, 1.3
 OBS_ACT = {"cartpole": (4, 1), "ant": (60, 8)}
 QUICK_CELLS = ["cartpole:ann:8", "cartpole:snn:64x64", "cartpole:ann:256x256x256x256", "cartpole:ann:2048",
-               "cartpole:snn:2048", "ant:ann:256"]
+               "cartpole:snn:2048", "ant:ann:256", "ant:snn:256", "ant:ann:256x256"]
 FLOP_CHECK = ["cartpole:ann:64x64", "cartpole:snn:16"]
 OP_WIDTH = 128
 """Op counts do not depend on the width once every fused-LIF threshold is
