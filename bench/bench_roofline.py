@@ -394,7 +394,11 @@ def main() -> int:
                 continue
             p = by_name[name]
             speedups[name].append((cell, m["update"] / p["update"]))
-            peer_ratios.append((name, cell, p["total"] / fl["total"], m["total"] / p["total"]))
+            # The environment is the same code under every setting, so the peer's
+            # total takes the default's env time: its noise (the Ant's physics
+            # varies with the contacts) is not the setting's.
+            own = p["rollout"] + p["update"]
+            peer_ratios.append((name, cell, (m["env"] + own) / fl["total"], (m["rollout"] + m["update"]) / own))
             row += f" {1e3 * p['update']:.0f} ({m['update'] / p['update']:.2f}x) |"
         print(row + f" {m['load']:.1f} |", flush=True)
 
@@ -467,7 +471,8 @@ def main() -> int:
     for name, cell, ratio, whole in peer_ratios:
         goal = GOAL_CELL if parse(cell)[0] == "cartpole" else GOAL_ANT
         print(f"ratio measured/floor with {name}, {label(cell)}: {ratio:.2f}x, goal {goal}x "
-              f"{'met' if ratio <= goal else 'NOT met'} (rollout + update {whole:.2f}x faster than the default)")
+              f"{'met' if ratio <= goal else 'NOT met'} (the default's env time; rollout + update "
+              f"{whole:.2f}x faster than the default)")
     print(f"load(1m) at end: {os.getloadavg()[0]:.2f}")
     return 0
 
