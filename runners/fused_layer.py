@@ -21,8 +21,8 @@ and, backward, dL/dz and the heads' gradients, in place of ATen's activation,
 its gradient and the two skinny head products (the heads are 2 or 9 columns
 wide, where a matmul library runs far below its rate).
 
-Several times faster per update for the wide one-layer cells, up to about 2x
-for the Ant's one-layer ANN (bench/bench_roofline.py, "fused layer" column).
+Several times faster per update for the wide one-layer cells, 1.4-1.8x for
+the Ant's one-layer ANN and SNN (bench/bench_roofline.py, "fused layer" column).
 
 Numerics: the kernel sums in its own fixed order and the ANN's ``exp`` is its
 own polynomial, so results agree with ATen's to float32 rounding
