@@ -20,6 +20,8 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
+import shlex
+import shutil
 import types
 import typing
 from pathlib import Path
@@ -99,6 +101,13 @@ def check_settings(spec: RunSpec, name=lambda k, d: d) -> None:
         if per_member * members > MAX_SAMPLES:
             raise SpecError(f"{key}: {per_member} per member x {members} members = {per_member * members}; "
                             f"allowed: at most {MAX_SAMPLES} in all (one job's buffers)")
+    if p.fused_layer and spec.device == "cpu":
+        # The kernel is compiled on first use (runners/fused_layer.py): without a
+        # compiler every job would fail at its first step, so refuse it here.
+        cc = (shlex.split(os.environ.get("CC") or "cc") or ["cc"])[0]
+        if shutil.which(cc) is None:
+            raise SpecError(f"ppo.fused_layer: true; allowed: false on this machine, where no C compiler "
+                            f"({cc}, or $CC) is found to build its kernel")
     _choice("snn.surrogate", spec.snn.surrogate, SURROGATES)
     _choice("snn.reset", spec.snn.reset, RESETS)
     if any(w < 1 for w in spec.popsan.critic):

@@ -92,6 +92,17 @@ def test_runners_refuses_what_only_this_machine_cannot_do(tmp_path, capsys):
         assert "no CUDA device is visible here" in one_line(capsys, "error: device: 'cuda'")
 
 
+def test_fused_layer_without_a_compiler_is_refused_before_training(tmp_path, capsys, monkeypatch):
+    """ppo.fused_layer builds its kernel with the C compiler on first use: with
+    none found ($CC naming a missing one) the run is refused up front, naming
+    the setting, and nothing is written."""
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    assert runners_exit([*TINY_RUN, "ppo.fused_layer=true"]) == 2
+    assert "no C compiler" in one_line(capsys, "error: ppo.fused_layer: true; allowed: false on this machine")
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.fixture(scope="module")
 def policy(tmp_path_factory) -> Path:
     """A real policy checkpoint of a one-update Cartpole run."""
