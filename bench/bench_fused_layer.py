@@ -2,8 +2,9 @@
 
 The roofline (bench_roofline.py) times single updates. This script trains
 whole runs at the paper's budget (conf/ppo/cartpole.yaml: 512 envs, 100
-updates, 1 seed per run and 1 thread, as the grid's jobs), for the
-single-hidden-layer cells the kernel is for:
+updates, 1 seed per run and 1 thread, as the grid's jobs), by default for
+the wide single-hidden-layer cells the whole-layer kernel is for (``--cells``
+takes deeper ones, which use its heads kernel):
 
 - **Cost, against a peer in the same run**: the default kernels on the first
   ``--peer-seeds`` seeds, the fused layer on the same seeds; train seconds
