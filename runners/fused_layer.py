@@ -219,6 +219,7 @@ class _FusedLayer(torch.autograd.Function):
         out = torch.empty(call.k, call.b, call.o, dtype=x.dtype)
         call.checked(call.entry(library, "forward")(*call.dims, *map(_ptr, (*call.ops, out))))
         ctx.save_for_backward(*call.ops[:-1])
+        call.ops = None  # the saved tensors hold what the backward reads
         ctx.call, ctx.library = call, library
         return out
 
@@ -226,7 +227,8 @@ class _FusedLayer(torch.autograd.Function):
     def backward(ctx, grad):
         call, saved = ctx.call, ctx.saved_tensors
         buffers = call.grad_buffers(saved)
-        call.entry(ctx.library, "backward")(*call.dims, *map(_ptr, (*saved, grad.contiguous(), *buffers)))
+        call.checked(call.entry(ctx.library, "backward")(*call.dims,
+                                                         *map(_ptr, (*saved, grad.contiguous(), *buffers))))
         return (*call.grads(buffers), None)
 
 
@@ -291,6 +293,7 @@ class _FusedSNN(torch.autograd.Function):
         call.checked(call.entry(library, "forward")(*call.dims, *map(_ptr, call.ops), _ptr(vp), v_member, v_row,
                                                     decay, threshold, hard, _ptr(out), None, None))
         ctx.save_for_backward(*call.ops[:-1], vp)
+        call.ops = None  # the saved tensors hold what the backward reads
         ctx.call, ctx.strides, ctx.consts, ctx.library = call, (v_member, v_row), consts, library
         return out
 
@@ -298,8 +301,8 @@ class _FusedSNN(torch.autograd.Function):
     def backward(ctx, grad):
         call, (*saved, vp) = ctx.call, ctx.saved_tensors
         buffers = call.grad_buffers(saved)
-        call.entry(ctx.library, "backward")(*call.dims, *map(_ptr, (*saved, vp)), *ctx.strides, *ctx.consts,
-                                            _ptr(grad.contiguous()), *map(_ptr, buffers))
+        call.checked(call.entry(ctx.library, "backward")(*call.dims, *map(_ptr, (*saved, vp)), *ctx.strides,
+                                                         *ctx.consts, _ptr(grad.contiguous()), *map(_ptr, buffers)))
         return (*call.grads(buffers), None, None, None)
 
 
