@@ -45,12 +45,13 @@ import getpass
 import hashlib
 import os
 import platform
-import shlex
 import subprocess
 import tempfile
 from pathlib import Path
 
 import torch
+
+from . import c_compiler
 
 SOURCE = Path(__file__).with_name("fused_layer.c")
 LANES = 8
@@ -100,7 +101,7 @@ def build(compiler: str | None = None, flags: list[str] | None = None, folder: P
 
     Raises RuntimeError with the compiler's message when it cannot be built.
     """
-    cc = shlex.split(compiler or os.environ.get("CC") or "cc")
+    cc = c_compiler.command(compiler)
     flags = _flags() if flags is None else flags
     try:
         version = subprocess.run([*cc, "--version"], capture_output=True, text=True, check=True).stdout
@@ -232,10 +233,8 @@ class _FusedLayer(torch.autograd.Function):
         return (*call.grads(buffers), None)
 
 
-def _check(x, *tensors, what: str = "the input must not need a gradient (it is the observation)"):
-    if x.requires_grad and what:
-        raise ValueError(f"fused_layer: {what}")
-    if any(t is not None and (t.device.type != "cpu" or t.dtype != torch.float32) for t in (x, *tensors)):
+def _check_cpu_float32(*tensors) -> None:
+    if any(t is not None and (t.device.type != "cpu" or t.dtype != torch.float32) for t in tensors):
         raise ValueError("fused_layer: float32 CPU tensors only")
 
 
@@ -247,7 +246,9 @@ def layer(x: torch.Tensor, w1: torch.Tensor, b1: torch.Tensor, w2: torch.Tensor,
     b2 [K, 1, O] -> [K, B, O]; float32 CPU tensors. ``library``: a built
     library's path (tests compare builds), else :func:`build`'s.
     """
-    _check(x, w1, b1, w2, b2)
+    if x.requires_grad:
+        raise ValueError("fused_layer: the input must not need a gradient (it is the observation)")
+    _check_cpu_float32(x, w1, b1, w2, b2)
     return _FusedLayer.apply(x, w1, b1, w2, b2, library)
 
 
@@ -259,7 +260,7 @@ def heads(z: torch.Tensor, w2: torch.Tensor, b2: torch.Tensor, library: str | No
     gives dL/dz, dL/dw2 and dL/db2 without a stored elu(z), an ELU gradient
     pass or the skinny head products.
     """
-    _check(z, w2, b2, what="")
+    _check_cpu_float32(z, w2, b2)
     return _FusedLayer.apply(z, None, None, w2, b2, library)
 
 
@@ -331,7 +332,7 @@ def snn_layer(x: torch.Tensor, w1: torch.Tensor | None, b1: torch.Tensor | None,
     pre = w1 is None
     if (x.requires_grad and not pre) or v_prev.requires_grad:
         raise ValueError("fused_layer: the observation and the previous membrane must not need a gradient")
-    _check(x, w1, b1, w2, b2, what="")
+    _check_cpu_float32(x, w1, b1, w2, b2)
     if not snn_supported(cfg):
         raise ValueError(f"fused_layer: no SNN kernel for ticks={cfg.ticks}, surrogate={cfg.surrogate} "
                          "or tensor-valued LIF constants")

@@ -20,14 +20,12 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-import shlex
-import shutil
 import types
 import typing
 from pathlib import Path
 from typing import Any
 
-from . import tasks
+from . import c_compiler, tasks
 from .spec import EVAL_SEED_OFFSET, RESETS, SURROGATES, VALUE_SCALER_UPDATES, RunSpec, check_ranges, dataclass_from_dict
 
 MAX_SAMPLES = 2 ** 31
@@ -104,10 +102,9 @@ def check_settings(spec: RunSpec, name=lambda k, d: d) -> None:
     if p.fused_layer and spec.device == "cpu":
         # The kernel is compiled on first use (runners/fused_layer.py): without a
         # compiler every job would fail at its first step, so refuse it here.
-        cc = (shlex.split(os.environ.get("CC") or "cc") or ["cc"])[0]
-        if shutil.which(cc) is None:
+        if not c_compiler.found():
             raise SpecError(f"ppo.fused_layer: true; allowed: false on this machine, where no C compiler "
-                            f"({cc}, or $CC) is found to build its kernel")
+                            f"({(c_compiler.command() or ['cc'])[0]}, or $CC) is found to build its kernel")
     _choice("snn.surrogate", spec.snn.surrogate, SURROGATES)
     _choice("snn.reset", spec.snn.reset, RESETS)
     if any(w < 1 for w in spec.popsan.critic):
