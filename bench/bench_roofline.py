@@ -29,7 +29,9 @@ at conf/ppo/ant.yaml's), one member, one thread:
   (the heads' weight gradient as (g^T x)^T), ``ppo.compiled_elu`` (ANN cells)
   and ``ppo.fused_layer`` (the last hidden activation and the heads as one C
   kernel, runners/fused_layer.py: the whole layer for one-layer nets on few
-  inputs), with each peer's measured/floor.
+  inputs), and that with ``ppo.fused_loss`` (the PPO loss as one autograd
+  node, runners/ppo_loss.py: fewer ops per optimizer step), with each peer's
+  measured/floor.
 - **The allocator.** Every column keeps freed memory, as a sweep's job does
   (``executor.keep_freed_memory``, runners/memory.py), so "measured" is what a
   sweep gets. With ``SWEEP_KEEP_FREED_MEMORY=0`` the columns use glibc's
@@ -367,7 +369,8 @@ def main() -> int:
     # Measured cells, with the peers in the same run.
     peers = [] if args.no_peers else [("reordered head grad", {"reordered_head_grad": True}),
                                       ("compiled ELU", {"compiled_elu": True}),
-                                      ("fused layer", {"fused_layer": True})]
+                                      ("fused layer", {"fused_layer": True}),
+                                      ("fused layer + loss", {"fused_layer": True, "fused_loss": True})]
     print("| cell | GFLOP/update | ops/update | env ms | rollout ms | update ms | total ms | floor ms "
           "(FLOPs + env + ops) | measured / floor | goal | "
           + "".join(f"{name}: update ms (x) | " for name, _ in peers) + "load |")

@@ -13,7 +13,6 @@ its own stored state). A stateless model just has S = 0.
 """
 from __future__ import annotations
 
-import math
 import time
 from collections import deque
 from dataclasses import dataclass, field
@@ -25,12 +24,12 @@ import torch
 from .networks import MemberModel
 from .numerics import pin_compiler
 from .optim import MemberAdam, kl_adaptive
+from .ppo_loss import HALF_LOG_2PI, clipped_loss
 from .resume import CheckpointError, MidRunCheckpoints, generator_states, set_generator_states
 from .scaler import RunningScaler
 from .spec import PPOConfig
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
-HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 UPDATE_STATS = ("policy_loss", "value_loss", "kl", "entropy")
 """The per-member statistics :meth:`PPO.update` returns besides ``lr``."""
 COMPILED_SHAPES = 1024
@@ -534,6 +533,11 @@ class PPO:
         mean, pred = ((means[0][None], preds[0][None]) if len(means) == 1
                       else (torch.stack(means), torch.stack(preds)))
         ls = self.log_std()
+        entropy = (0.5 + HALF_LOG_2PI + ls).sum(-1)
+        if cfg.fused_loss:
+            policy_loss, value_loss, kl = clipped_loss(mean, pred, ls, mb.actions, mb.log_prob, mb.advantages,
+                                                       mb.values, mb.returns, cfg.ratio_clip, cfg.value_clip)
+            return {"policy_loss": policy_loss, "value_loss": value_loss, "kl": kl, "entropy": entropy}
         if steps == 1:  # [1, K, b, A]: K where the rollout's log-prob has it, no transposes needed
             logp = gaussian_log_prob(mb.actions, mean, ls, member_dim=1)
         else:  # member-major, as log_std's gradient sums over (L, b) in that order
@@ -549,7 +553,6 @@ class PPO:
         if cfg.value_clip > 0:
             pred = mb.values + (pred - mb.values).clamp(-cfg.value_clip, cfg.value_clip)
         value_loss = ((mb.returns - pred) ** 2).mean(dims)
-        entropy = (0.5 + HALF_LOG_2PI + ls).sum(-1)
         return {"policy_loss": policy_loss, "value_loss": value_loss, "kl": kl, "entropy": entropy}
 
     def _diverge(self, mask: torch.Tensor, reason: str) -> None:

@@ -190,6 +190,13 @@ class PPOConfig:
     kernel lacks (ticks > 1, the sigmoid and gaussian surrogates, learnable
     LIF constants) and steps whose membrane carries a gradient (bptt > 1)
     take the usual path (bench/bench_roofline.py)."""
+    fused_loss: bool = False
+    """The clipped PPO loss as one autograd node with its gradient written
+    out (runners/ppo_loss.py): about 55 ops per optimizer step instead of
+    about 95, for a small net a large share of its step on a CPU and of its
+    kernel launches on a GPU. Within float32 rounding of autograd's loss but
+    not the same bits (another op order), so off by default; any net, task
+    and device (bench/bench_roofline.py)."""
 
 
 @dataclass
