@@ -15,9 +15,13 @@ at conf/ppo/ant.yaml's), one member, one thread:
   sampling, bookkeeping) and the update (GAE, epochs x minibatches), the
   median of ``--updates`` after one warm-up.
 - **The floor**: the FLOPs at the best float32 matmul rate one thread reaches
-  here (measured in this run), plus the env-steps at the bare environment's
-  rate (Cartpole's ``env.step`` with zero actions; the Ant's ``mujoco.batch``
-  physics), plus the torch ops the update dispatches outside the environment
+  here (measured in this run), plus the environment's necessary work
+  (Cartpole: the env-steps at the rate of its ``env.step`` with zero actions;
+  the Ant: the CPU-seconds of the ``mujoco.batch`` physics steps inside the
+  measured update's own ``env.step`` calls, on the states its policy visits,
+  since a walking Ant's contacts cost up to twice a standing one's; the
+  zero-control physics rate is printed beside it as a lower bound), plus the
+  torch ops the update dispatches outside the environment
   (counted in this run with a dispatch mode) at the irreducible cost of one
   op (a 1-element in-place add, measured in this run).
 - **measured / floor**, against the goal (every Cartpole cell within 1.5x, the
@@ -168,22 +172,34 @@ class Job:
             return out
 
         self.env.step = timed_step
+        self.physics_cpu = 0.0
+        sim = getattr(self.env, "sim", None)
+        if sim is not None and hasattr(sim, "batch"):  # a MuJoCo CPU backend: its physics, timed apart
+            sim_step = sim.step
+
+            def timed_physics(ctrl):
+                c0 = time.process_time()
+                sim_step(ctrl)
+                self.physics_cpu += time.process_time() - c0
+
+            sim.step = timed_physics
         self.obs = self.env.reset()
         self.state = self.agent.model.initial_state(self.env.envs, "cpu")
         k = len(spec.member_seeds)
         self.tracker = EpisodeTracker(torch.zeros(k, self.env.envs), torch.zeros(k, self.env.envs))
 
     def update(self) -> dict[str, float]:
-        """One rollout and update: CPU-seconds of env, rollout (rest) and update; wall seconds."""
-        self.env_cpu = 0.0
+        """One rollout and update: CPU-seconds of env (of which physics: the
+        MuJoCo steps, 0 for Cartpole), rollout (rest) and update; wall seconds."""
+        self.env_cpu = self.physics_cpu = 0.0
         w0, c0 = time.perf_counter(), time.process_time()
         roll, self.obs, self.state = self.agent.collect(self.env, self.obs, self.state, self.tracker)
         c1 = time.process_time()
         self.agent.update(roll, self.obs, self.state)
         c2 = time.process_time()
         self.tracker.flush()
-        return {"env": self.env_cpu, "rollout": c1 - c0 - self.env_cpu, "update": c2 - c1,
-                "wall": time.perf_counter() - w0}
+        return {"env": self.env_cpu, "physics": self.physics_cpu, "rollout": c1 - c0 - self.env_cpu,
+                "update": c2 - c1, "wall": time.perf_counter() - w0}
 
 
 def measure(cell: str, updates: int, ppo_extra: dict | None = None) -> dict[str, float]:
@@ -361,9 +377,10 @@ def main() -> int:
         ppo = cart_ppo if task == "cartpole" else ant_ppo
         f = flops(task, topo, ppo)
         n_ops = ops.get(cell, ops.get(op_rep(cell)))
-        parts = {"flops": (f["rollout"] + f["update"]) / rate,
-                 "env": ppo["rollouts"] * ppo["envs"] / env_rate.get(task, float("nan")),
-                 "ops": n_ops * per_op}
+        steps = ppo["rollouts"] * ppo["envs"]
+        # The Ant's physics on the states its policy visits, where this run measured them
+        env = physics[cell] if cell in physics else steps / env_rate.get(task, float("nan"))
+        parts = {"flops": (f["rollout"] + f["update"]) / rate, "env": env, "ops": n_ops * per_op}
         return {**parts, "total": sum(parts.values()), "gflop": (f["rollout"] + f["update"]) / 1e9, "n_ops": n_ops}
 
     # Measured cells, with the peers in the same run.
@@ -375,7 +392,7 @@ def main() -> int:
           "(FLOPs + env + ops) | measured / floor | goal | "
           + "".join(f"{name}: update ms (x) | " for name, _ in peers) + "load |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---|" + "---:|" * len(peers) + "---:|")
-    results, speedups, peer_ratios = {}, {name: [] for name, _ in peers}, []
+    results, speedups, peer_ratios, physics, physics_lines = {}, {name: [] for name, _ in peers}, [], {}, []
     for cell in measured_cells:
         task, net, topo = parse(cell)
         # The compiled ELU is the ANN's; the fused layer takes every cell: one-layer
@@ -383,6 +400,12 @@ def main() -> int:
         # for the last activation and the heads.
         cell_peers = [(name, extra) for name, extra in peers if not (name == "compiled ELU" and net != "ann")]
         m, *measured = measure_side_by_side(cell, args.updates, [base, *({**base, **e} for _, e in cell_peers)])
+        if m["physics"] > 0:
+            physics[cell] = m["physics"]
+            standing = ant_ppo["rollouts"] * ant_ppo["envs"] / env_rate["ant"]
+            physics_lines.append(f"env of {label(cell)}: {1e3 * m['env']:.0f} ms, of which MuJoCo physics "
+                                 f"{1e3 * m['physics']:.0f} ms on the states its policy visits (the floor's env "
+                                 f"term; the same steps' zero-control physics: {1e3 * standing:.0f} ms)")
         fl = floor(cell)
         results[cell] = m
         ratio = m["total"] / fl["total"]
@@ -404,6 +427,9 @@ def main() -> int:
             peer_ratios.append((name, cell, (m["env"] + own) / fl["total"], (m["rollout"] + m["update"]) / own))
             row += f" {1e3 * p['update']:.0f} ({m['update'] / p['update']:.2f}x) |"
         print(row + f" {m['load']:.1f} |", flush=True)
+
+    if physics_lines:
+        print("\n" + "\n".join(physics_lines))
 
     if not (args.no_peers or args.no_memory_peer) and keep_freed_memory():
         print("\nglibc keeping freed memory (mallopt M_MMAP_MAX=0, M_TRIM_THRESHOLD=2^31-1), same cells, "
