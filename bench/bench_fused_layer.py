@@ -1,4 +1,4 @@
-"""Does ``ppo.fused_layer`` change what the wide Cartpole cells learn, and what does a run cost?
+"""Does ``ppo.fused_layer`` (or another fast setting) change what the Cartpole cells learn, and what does a run cost?
 
 The roofline (bench_roofline.py) times single updates. This script trains
 whole runs at the paper's budget (conf/ppo/cartpole.yaml: 512 envs, 100
@@ -18,7 +18,12 @@ takes deeper ones, which use its heads kernel):
   the distribution over seeds, which a handful of seeds can only check
   coarsely (a median far outside the grid's quartiles would be a finding).
 
+``--settings`` names the fast arm's ppo settings (default
+``fused_layer=true``; e.g. ``fused_layer=true fused_loss=true`` for the
+small cells, where the loss's ops are the cost).
+
     python bench/bench_fused_layer.py [--cells ann:2048 snn:2048] [--seeds 3] [--peer-seeds 1]
+                                      [--settings fused_layer=true fused_loss=true]
 """
 from __future__ import annotations
 
@@ -29,6 +34,8 @@ import statistics
 import sys
 import time
 from pathlib import Path
+
+import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -51,11 +58,11 @@ def ledger_returns(cell: str) -> dict[int, float]:
     return {int(s): float(r) for s, r in rows}
 
 
-def train(cell: str, seed: int, fused: bool) -> tuple[float, float]:
-    """(final evaluation return, CPU seconds of training) of one full-budget run."""
+def train(cell: str, seed: int, settings: dict) -> tuple[float, float]:
+    """(final evaluation return, CPU seconds of training) of one full-budget run with ppo ``settings``."""
     net, topo = cell.split(":")
     spec = RunSpec(task="cartpole", net=net, topology=[int(w) for w in topo.split("x")], member_seeds=[seed],
-                   ppo=PPOConfig(fused_layer=fused))
+                   ppo=PPOConfig(**settings))
     t0 = time.process_time()
     rec = run_group(spec)[0]
     return rec["eval_return"], time.process_time() - t0
@@ -66,10 +73,19 @@ def main() -> int:
     ap.add_argument("--cells", nargs="+", default=["ann:2048", "snn:2048"])
     ap.add_argument("--seeds", type=int, default=3, help="fused runs per cell, seeds 0..N-1")
     ap.add_argument("--peer-seeds", type=int, default=1, help="default-kernel runs per cell in this run (the cost peer)")
+    ap.add_argument("--settings", nargs="+", default=["fused_layer=true"], metavar="KEY=VALUE",
+                    help="the fast arm's ppo settings (runners/spec.py PPOConfig)")
     args = ap.parse_args()
+    fast = {}
+    for item in args.settings:
+        key, _, value = item.partition("=")
+        if not value or key not in PPOConfig.__dataclass_fields__:
+            ap.exit(2, f"--settings: '{item}'; allowed: KEY=VALUE with KEY a ppo setting (runners/spec.py PPOConfig)\n")
+        fast[key] = yaml.safe_load(value)
     set_threads(1)
     print(machine_line(1))
-    if not fused_layer.available():
+    print(f"fast arm: {fast}")
+    if fast.get("fused_layer") and not fused_layer.available():
         print("the fused kernel does not build here (no C compiler): nothing to measure")
         return 1
     print("\n| cell | seed | kernels | final eval return | committed grid, same seed (default) | CPU s per run | load |")
@@ -81,7 +97,7 @@ def main() -> int:
         fused_returns = []
         for seed in range(args.seeds):
             for fused in ([False, True] if seed < args.peer_seeds else [True]):
-                ret, cpu = train(cell, seed, fused)
+                ret, cpu = train(cell, seed, fast if fused else {})
                 times[fused].append(cpu)
                 if fused:
                     fused_returns.append(ret)
