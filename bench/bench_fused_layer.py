@@ -35,11 +35,9 @@ import sys
 import time
 from pathlib import Path
 
-import yaml
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.common import machine_line, set_threads  # noqa: E402
+from bench.common import machine_line, ppo_overrides, set_threads  # noqa: E402
 from runners import PPOConfig, RunSpec, fused_layer, run_group  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -76,12 +74,7 @@ def main() -> int:
     ap.add_argument("--settings", nargs="+", default=["fused_layer=true"], metavar="KEY=VALUE",
                     help="the fast arm's ppo settings (runners/spec.py PPOConfig)")
     args = ap.parse_args()
-    fast = {}
-    for item in args.settings:
-        key, _, value = item.partition("=")
-        if not value or key not in PPOConfig.__dataclass_fields__:
-            ap.exit(2, f"--settings: '{item}'; allowed: KEY=VALUE with KEY a ppo setting (runners/spec.py PPOConfig)\n")
-        fast[key] = yaml.safe_load(value)
+    fast = ppo_overrides(ap, args.settings, "--settings")
     set_threads(1)
     print(machine_line(1))
     print(f"fast arm: {fast}")

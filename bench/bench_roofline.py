@@ -76,16 +76,15 @@ sys.path.insert(0, str(ROOT))
 import runners  # noqa: E402,F401  (pins the numerics before torch loads)
 import torch  # noqa: E402
 import yaml  # noqa: E402
-from torch.utils._python_dispatch import TorchDispatchMode  # noqa: E402
 from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
 
 from bench.bench_ant_cells import CELLS as ANT_CELLS, matmul_rate, physics_rate  # noqa: E402
-from bench.common import machine_line, set_threads  # noqa: E402
+from bench.common import machine_line, op_counter, ppo_overrides, set_threads  # noqa: E402
 from runners import lif_kernel  # noqa: E402
 from runners.memory import KEEP_ENV, keep_freed_memory  # noqa: E402
 from runners.ppo import EpisodeTracker  # noqa: E402
 from runners.rl import build_agent  # noqa: E402
-from runners.spec import PPOConfig, RunSpec  # noqa: E402
+from runners.spec import RunSpec  # noqa: E402
 from runners.tasks import make_env  # noqa: E402
 
 LEDGER = ROOT / "results" / "cartpole_grid" / "ledger.sqlite"
@@ -130,18 +129,6 @@ def flops(task: str, topology: list[int], ppo: dict) -> dict[str, float]:
     per_sample_train = 2 * weights + 2 * weights + 2 * (weights - first)
     return {"rollout": 2 * weights * samples,
             "update": 2 * weights * ppo["envs"] + ppo["learning_epochs"] * samples * per_sample_train}
-
-
-class OpCounter(TorchDispatchMode):
-    """Counts the ATen ops dispatched below autograd (forward and backward)."""
-
-    def __init__(self):
-        super().__init__()
-        self.ops = 0
-
-    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
-        self.ops += 1
-        return func(*args, **(kwargs or {}))
 
 
 def spec_of(cell: str, ppo_extra: dict | None = None, snn: dict | None = None) -> RunSpec:
@@ -238,7 +225,7 @@ def count_ops(cell: str) -> int:
     """ATen ops of one rollout + update outside the environment (after a warm-up update)."""
     job = Job(cell, snn=UNFUSED)
     job.update()
-    job.counter = OpCounter()
+    job.counter = op_counter()
     with job.counter:
         job.update()
     return job.counter.ops
@@ -321,12 +308,7 @@ def main() -> int:
         if not ok:
             ap.exit(2, f"--cells: '{cell}'; allowed: TASK:NET:WxW... with TASK cartpole|ant, NET ann|snn, "
                        "widths >= 1 (e.g. cartpole:ann:64x64)\n")
-    base = {}
-    for item in args.ppo:
-        key, _, value = item.partition("=")
-        if not value or key not in PPOConfig.__dataclass_fields__:
-            ap.exit(2, f"--ppo: '{item}'; allowed: KEY=VALUE with KEY a ppo setting (runners/spec.py PPOConfig)\n")
-        base[key] = yaml.safe_load(value)
+    base = ppo_overrides(ap, args.ppo, "--ppo")
     set_threads(1)
     # Decided once per process: ask before any dispatch mode, under which it would fail.
     fused_lif = lif_kernel.available("cpu")

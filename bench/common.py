@@ -21,3 +21,38 @@ def set_threads(threads: int) -> None:
 
     torch.set_num_threads(threads)
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+
+def op_counter():
+    """A dispatch mode counting, in ``.ops``, the ATen ops dispatched below
+    autograd (forward and backward) while it is entered. Made on call, so
+    that importing this module loads no torch (a script pins the numerics
+    by importing ``runners`` first)."""
+    from torch.utils._python_dispatch import TorchDispatchMode
+
+    class OpCounter(TorchDispatchMode):
+        def __init__(self):
+            super().__init__()
+            self.ops = 0
+
+        def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+            self.ops += 1
+            return func(*args, **(kwargs or {}))
+
+    return OpCounter()
+
+
+def ppo_overrides(ap, items: list[str], flag: str) -> dict:
+    """``KEY=VALUE`` items (values as YAML) as ppo settings; an unknown key or
+    a missing value exits 2 through ``ap`` naming ``flag``."""
+    import yaml
+
+    from runners.spec import PPOConfig
+
+    out = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        if not value or key not in PPOConfig.__dataclass_fields__:
+            ap.exit(2, f"{flag}: '{item}'; allowed: KEY=VALUE with KEY a ppo setting (runners/spec.py PPOConfig)\n")
+        out[key] = yaml.safe_load(value)
+    return out

@@ -15,8 +15,8 @@ import math
 
 import pytest
 import torch
-from torch.utils._python_dispatch import TorchDispatchMode
 
+from bench.common import op_counter
 from runners import RunSpec
 from runners.ppo import EpisodeTracker, gaussian_log_prob
 from runners.ppo_loss import clipped_loss
@@ -127,24 +127,14 @@ def test_one_sample_by_hand():
     assert pred.grad.item() == 0.0
 
 
-class _Ops(TorchDispatchMode):
-    def __init__(self):
-        super().__init__()
-        self.n = 0
-
-    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
-        self.n += 1
-        return func(*args, **(kwargs or {}))
-
-
 def test_fewer_ops_than_autograds_loss():
     """The point of the setting: one optimizer step's loss, forward and backward, in fewer ops."""
     agent, mb = _agent_and_minibatch("ann", torch.float32, perturb=0.3)
     counts = []
     for fused in (False, True):
-        with _Ops() as ops:
+        with op_counter() as counter:
             _loss_and_grads(agent, mb, fused)
-        counts.append(ops.n)
+        counts.append(counter.ops)
     assert counts[1] < 0.85 * counts[0], counts  # 135 against 171 for this net
 
 
@@ -159,7 +149,7 @@ def test_a_run_with_the_setting_trains_and_repeats(net):
                                   "ppo": {"envs": 64, "updates": 2, "eval_envs": 4, "fused_loss": fused}})
         records = train(spec, on_update=lambda u, row: rows.append(row))
         return records, rows
-    (a, rows_a), (b, _), (ref, rows_ref) = run(True), run(True), run(False)
+    (a, rows_a), (b, _), (_, rows_ref) = run(True), run(True), run(False)
     assert [r.eval_return for r in a] == [r.eval_return for r in b]
     assert all(r.status == "ok" and math.isfinite(r.eval_return) for r in a)
     for key in ("policy_loss", "value_loss"):
