@@ -19,8 +19,8 @@ at conf/ppo/ant.yaml's), one member, one thread:
   (Cartpole: the env-steps at the rate of its ``env.step`` with zero actions;
   the Ant: the CPU-seconds of the ``mujoco.batch`` physics steps inside the
   measured update's own ``env.step`` calls, on the states its policy visits,
-  since a walking Ant's contacts cost up to twice a standing one's; the
-  zero-control physics rate is printed beside it as a lower bound), plus the
+  since physics cost follows the contacts, which a policy changes (0.7-1.2x
+  of the zero-control figure for the same steps, printed beside it), plus the
   torch ops the update dispatches outside the environment
   (counted in this run with a dispatch mode) at the irreducible cost of one
   op (a 1-element in-place add, measured in this run).
@@ -354,14 +354,18 @@ def main() -> int:
         if parse(cell)[0] == "ant" or cell in measured_cells or parse(cell)[2][0] <= OP_WIDTH:
             ops[cell] = count_ops(cell)
 
+    def rate_env(task: str) -> float:
+        """CPU-seconds of one update's env-steps at the bare env's rate (the Ant's: zero controls)."""
+        ppo = cart_ppo if task == "cartpole" else ant_ppo
+        return ppo["rollouts"] * ppo["envs"] / env_rate.get(task, float("nan"))
+
     def floor(cell: str) -> dict[str, float]:
         task, _, topo = parse(cell)
         ppo = cart_ppo if task == "cartpole" else ant_ppo
         f = flops(task, topo, ppo)
         n_ops = ops.get(cell, ops.get(op_rep(cell)))
-        steps = ppo["rollouts"] * ppo["envs"]
         # The Ant's physics on the states its policy visits, where this run measured them
-        env = physics[cell] if cell in physics else steps / env_rate.get(task, float("nan"))
+        env = physics[cell] if cell in physics else rate_env(task)
         parts = {"flops": (f["rollout"] + f["update"]) / rate, "env": env, "ops": n_ops * per_op}
         return {**parts, "total": sum(parts.values()), "gflop": (f["rollout"] + f["update"]) / 1e9, "n_ops": n_ops}
 
@@ -384,10 +388,9 @@ def main() -> int:
         m, *measured = measure_side_by_side(cell, args.updates, [base, *({**base, **e} for _, e in cell_peers)])
         if m["physics"] > 0:
             physics[cell] = m["physics"]
-            standing = ant_ppo["rollouts"] * ant_ppo["envs"] / env_rate["ant"]
             physics_lines.append(f"env of {label(cell)}: {1e3 * m['env']:.0f} ms, of which MuJoCo physics "
                                  f"{1e3 * m['physics']:.0f} ms on the states its policy visits (the floor's env "
-                                 f"term; the same steps' zero-control physics: {1e3 * standing:.0f} ms)")
+                                 f"term; the same steps' zero-control physics: {1e3 * rate_env(task):.0f} ms)")
         fl = floor(cell)
         results[cell] = m
         ratio = m["total"] / fl["total"]
