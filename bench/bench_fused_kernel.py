@@ -9,6 +9,8 @@ shapes the models send them (8192 rows, a CPU chunk):
   more than ``fused_layer.MAX_INPUTS`` inputs takes) and against ATen alone:
   the numbers behind ``MAX_INPUTS``;
 - the heads kernels' forward (ANN and SNN, from a given pre-activation);
+- the hidden layers' ELU (``fused_layer.elu``, forward in place and
+  backward) against ATen's (``elu_`` and its ``elu_backward``);
 - with ``--against REV``, every one of them also with the kernel source at
   git revision REV, built in the same run: the speed-up of a change to the
   kernel, and whether it kept the bits (the outputs and gradients compared).
@@ -21,6 +23,7 @@ process), so work beside the benchmark inflates all arms alike.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import subprocess
 import sys
 import tempfile
@@ -44,6 +47,8 @@ LAYERS = [(4, 256, 2), (16, 256, 2), (27, 512, 9), (32, 256, 9), (60, 256, 9), (
 and the Ant's 60 inputs with 9 outputs (8 action means and the value)."""
 HEADS = [(256, 9), (1024, 2)]
 """(width, outputs) of the heads kernels: the Ant's [256] cells, Cartpole's deep [1024] ones."""
+ELU_WIDTHS = [256, 1024]
+"""Widths of the hidden ELU: the Ant's and Cartpole's [256, ...] cells, Cartpole's [1024, 1024]."""
 
 
 def build_at(rev: str, folder: Path) -> str:
@@ -117,6 +122,29 @@ def heads_arms(h: int, o: int, libs: dict[str, str | None]) -> tuple[dict, dict]
     return arms, results
 
 
+def elu_arms(h: int, libs: dict[str, str | None]) -> tuple[dict, dict]:
+    """A hidden layer's ELU, forward (in place on a fresh copy, as on a matmul's output) and
+    backward, by each library and by ATen."""
+    g = torch.Generator().manual_seed(h)
+    z, grad = torch.randn(1, ROWS, h, generator=g) * 2, torch.randn(1, ROWS, h, generator=g)
+    leaf = z.clone().requires_grad_()
+
+    def run(elu):
+        def call():
+            out = elu(leaf * 1.0)
+            return (out.detach(), *torch.autograd.grad(out, leaf, grad))
+        return call
+
+    arms, results = {}, {}
+    for name, lib in libs.items():
+        if lib is not None and not hasattr(ctypes.CDLL(lib), "fused_elu_forward"):
+            continue  # a revision before the hidden ELU
+        arms[f"ELU (kernel, {name})"] = run(lambda x, lib=lib: fused_layer.elu(x, library=lib))
+        results[name] = arms[f"ELU (kernel, {name})"]()
+    arms["ELU (ATen)"] = run(lambda x: torch.nn.functional.elu(x, inplace=True))
+    return arms, results
+
+
 def report(title: str, arms: dict, results: dict, reps: int, base: str) -> None:
     best = fastest(arms, reps)
     print(f"\n{title}")
@@ -133,6 +161,8 @@ def report(title: str, arms: dict, results: dict, reps: int, base: str) -> None:
         whole = best["whole layer (this tree)"]
         print(f"ratio {title}, whole layer over {base}: {best[base] / whole:.2f}x; over ATen: "
               f"{best['ATen'] / whole:.2f}x")
+    if "ELU (ATen)" in best:
+        print(f"ratio {title}, kernel over ATen: {best['ELU (ATen)'] / best['ELU (kernel, this tree)']:.2f}x")
 
 
 def main() -> int:
@@ -159,6 +189,9 @@ def main() -> int:
         for h, o in HEADS:
             arms, results = heads_arms(h, o, libs)
             report(f"heads: width {h}, {o} outputs", arms, results, args.reps, "")
+        for h in ELU_WIDTHS:
+            arms, results = elu_arms(h, libs)
+            report(f"hidden ELU: width {h}, forward + backward", arms, results, args.reps, "")
     return 0
 
 

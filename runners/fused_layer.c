@@ -454,3 +454,34 @@ int fused_snn_heads_backward(int K, int B, int H, int O, const float *z, const f
     lif_t lif = {v_prev, v_member, v_row, decay, threshold, width, hard, kind, 0, 0};
     return backward_all(1, K, B, 0, H, O, z, 0, 0, W2t, g, dz, 0, dW2t, db2, &lif);
 }
+
+/* ELU (alpha 1) of the hidden layers before the last, in place: x [n] <- elu(x),
+   by the same elu_tile as the heads (so the same bits as the last layer's
+   activation). The n % 8 tail goes through a zero-padded vector: each lane's
+   arithmetic is its own, so a tail element rounds as it would in a full one. */
+void fused_elu_forward(int64_t n, float *x) {
+    int64_t i = 0;
+    for (; i + 8 <= n; i += 8) store8(x + i, elu_tile(load8(x + i), 0));
+    if (i < n) {
+        float t[8] = {0};
+        memcpy(t, x + i, sizeof(float) * (n - i));
+        store8(t, elu_tile(load8(t), 0));
+        memcpy(x + i, t, sizeof(float) * (n - i));
+    }
+}
+
+/* The gradient from the output y = elu(x): dx = g * (y + 1) where y <= 0, else g: ATen's
+   elu_backward from the result (alpha 1), the same operations and so the same bits. */
+static inline v8f elu_grad8(v8f y, v8f g) { return select8(y <= splat(0.0f), g * (y + splat(1.0f)), g); }
+
+void fused_elu_backward(int64_t n, const float *y, const float *g, float *dx) {
+    int64_t i = 0;
+    for (; i + 8 <= n; i += 8) store8(dx + i, elu_grad8(load8(y + i), load8(g + i)));
+    if (i < n) {
+        float ty[8] = {0}, tg[8] = {0};
+        memcpy(ty, y + i, sizeof(float) * (n - i));
+        memcpy(tg, g + i, sizeof(float) * (n - i));
+        store8(ty, elu_grad8(load8(ty), load8(tg)));
+        memcpy(dx + i, ty, sizeof(float) * (n - i));
+    }
+}

@@ -21,6 +21,11 @@ and, backward, dL/dz and the heads' gradients, in place of ATen's activation,
 its gradient and the two skinny head products (the heads are 2 or 9 columns
 wide, where a matmul library runs far below its rate).
 
+A deep ANN's other hidden layers take the kernel's ELU (:func:`elu`): one
+pass over the matmul's output in place, about 5x faster than ATen's
+``expm1``-based ELU, whose cost was 11-25% of a deep cell's update
+(docs/performance.md).
+
 Several times faster per update for the wide one-layer cells, 1.4-1.8x for
 the Ant's one-layer ANN and SNN (bench/bench_roofline.py, "fused layer" column).
 
@@ -131,20 +136,25 @@ def build(compiler: str | None = None, flags: list[str] | None = None, folder: P
 @functools.cache
 def _library(path: str | None = None) -> ctypes.CDLL:
     lib = ctypes.CDLL(path or str(build()))
-    i, p = ctypes.c_int, ctypes.c_void_p
-    lib.fused_layer_forward.argtypes = [i] * 5 + [p] * 6
-    lib.fused_layer_backward.argtypes = [i] * 5 + [p] * 9
-    i64, f = ctypes.c_int64, ctypes.c_float
-    lib.fused_snn_forward.argtypes = [i] * 5 + [p] * 6 + [i64, i64, f, f, i, p, p, p]
-    lib.fused_snn_backward.argtypes = [i] * 5 + [p] * 5 + [i64, i64, f, f, i, i, f] + [p] * 5
-    lib.fused_heads_forward.argtypes = [i] * 4 + [p] * 4
-    lib.fused_heads_backward.argtypes = [i] * 4 + [p] * 6
-    lib.fused_snn_heads_forward.argtypes = [i] * 4 + [p] * 4 + [i64, i64, f, f, i, p, p, p]
-    lib.fused_snn_heads_backward.argtypes = [i] * 4 + [p] * 3 + [i64, i64, f, f, i, i, f] + [p] * 4
-    for fn in (lib.fused_layer_forward, lib.fused_layer_backward, lib.fused_snn_forward, lib.fused_snn_backward,
-               lib.fused_heads_forward, lib.fused_heads_backward, lib.fused_snn_heads_forward,
-               lib.fused_snn_heads_backward):
-        fn.restype = i
+    i, p, i64, f = ctypes.c_int, ctypes.c_void_p, ctypes.c_int64, ctypes.c_float
+    entries = {  # name: (argument types, result type)
+        "fused_layer_forward": ([i] * 5 + [p] * 6, i),
+        "fused_layer_backward": ([i] * 5 + [p] * 9, i),
+        "fused_snn_forward": ([i] * 5 + [p] * 6 + [i64, i64, f, f, i, p, p, p], i),
+        "fused_snn_backward": ([i] * 5 + [p] * 5 + [i64, i64, f, f, i, i, f] + [p] * 5, i),
+        "fused_heads_forward": ([i] * 4 + [p] * 4, i),
+        "fused_heads_backward": ([i] * 4 + [p] * 6, i),
+        "fused_snn_heads_forward": ([i] * 4 + [p] * 4 + [i64, i64, f, f, i, p, p, p], i),
+        "fused_snn_heads_backward": ([i] * 4 + [p] * 3 + [i64, i64, f, f, i, i, f] + [p] * 4, i),
+        "fused_elu_forward": ([i64, p], None),
+        "fused_elu_backward": ([i64, p, p, p], None),
+    }
+    for name, (args, result) in entries.items():
+        # A library built from another revision's source (bench_fused_kernel.py --against) may
+        # lack the newer entry points; build() always has them all.
+        if hasattr(lib, name):
+            fn = getattr(lib, name)
+            fn.argtypes, fn.restype = args, result
     return lib
 
 
@@ -266,6 +276,42 @@ def heads(z: torch.Tensor, w2: torch.Tensor, b2: torch.Tensor, library: str | No
     """
     _check_cpu_float32(z, w2, b2)
     return _FusedLayer.apply(z, None, None, w2, b2, library)
+
+
+class _FusedELU(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x, library):
+        _library(library).fused_elu_forward(x.numel(), _ptr(x))
+        ctx.mark_dirty(x)
+        ctx.save_for_backward(x)
+        ctx.library = library
+        return x
+
+    @staticmethod
+    def backward(ctx, grad):
+        (y,) = ctx.saved_tensors
+        dx = torch.empty_like(y)
+        _library(ctx.library).fused_elu_backward(y.numel(), _ptr(y), _ptr(grad.contiguous()), _ptr(dx))
+        return dx, None
+
+
+def elu(x: torch.Tensor, library: str | None = None) -> torch.Tensor:
+    """ELU (alpha 1) of a hidden layer before the last, in place on x [K, B, H]
+    (contiguous; a fresh affine output, as runners/dense_kernels.py's ``elu``).
+
+    The forward is the heads' activation (the kernel's own ``exp``: not
+    ATen's bits, within float32 rounding of them); the backward, from the
+    output, is ATen's ``elu_backward`` formula with the same rounding. Both
+    are one pass over x at memory speed, against ATen's several ns per
+    element (``expm1``).
+    """
+    _check_cpu_float32(x)
+    if not x.is_contiguous():
+        raise ValueError("fused_layer.elu: a contiguous tensor only (it is written in place)")
+    if torch.is_grad_enabled() and x.requires_grad:
+        return _FusedELU.apply(x, library)
+    _library(library).fused_elu_forward(x.numel(), _ptr(x))
+    return x
 
 
 SNN_SURROGATES = {"rectangular": 0, "polynomial": 1}

@@ -175,7 +175,7 @@ class ANN(ActorCritic):
         for layer in self.trunk[:-1]:
             # In place on the fresh affine output: no second [K, B, H] buffer,
             # and autograd takes the ELU gradient from its output.
-            x = dense_kernels.elu(layer(x), compiled=self.compiled_elu)
+            x = fused_layer.elu(layer(x)) if fused else dense_kernels.elu(layer(x), compiled=self.compiled_elu)
         z = self.trunk[-1](x)
         out = fused_layer.heads(z, *self.head_params()) if fused else self.heads(
             dense_kernels.elu(z, compiled=self.compiled_elu))

@@ -170,6 +170,36 @@ def test_heads_as_close_to_float64_as_atens_float32(shape):
 
 
 @needs_cc
+@pytest.mark.parametrize("shape", [(1, 8192, 256), (2, 37, 5), (3, 3, 1)])
+def test_hidden_elu_against_float64_and_atens_backward(shape):
+    """The hidden layers' ELU (fused_layer.elu, in place): the forward as close
+    to float64 as ATen's float32, the same bits as the heads kernel's
+    activation; the backward the same bits as ATen's elu_backward from the
+    output. Sizes that leave a tail of the 8 lanes, and inputs over the exp's
+    whole range (below its clamp at -87 too)."""
+    g = torch.Generator().manual_seed(shape[-1])
+    z = torch.randn(*shape, generator=g) * 6
+    z.view(-1)[:3] = torch.tensor([-100.0, 0.0, -1e-7])[:z.numel()]
+    grad = torch.randn(*shape, generator=g)
+    exact = torch.nn.functional.elu(z.double())
+    leaf = z.clone().requires_grad_()
+    ours = fused_layer.elu(leaf * 1.0)  # in place on a fresh intermediate, as the models call it
+    (dz,) = torch.autograd.grad(ours, leaf, grad)
+    err, err_aten = (ours.double() - exact).abs().max(), (torch.nn.functional.elu(z).double() - exact).abs().max()
+    assert err <= max(4 * err_aten, 1e-7)
+    assert torch.equal(dz, torch.ops.aten.elu_backward(grad, 1.0, 1, 1, True, ours.detach()))
+    with torch.no_grad():
+        plain = z.clone()
+        assert fused_layer.elu(plain) is plain and torch.equal(plain, ours.detach())
+    k, h = z.shape[0], z.shape[-1]
+    o = min(h, 9)  # the heads kernel's outputs: unit columns pick the activation's first o units
+    flat, pick = z.reshape(k, -1, h), torch.eye(h)[:, :o].expand(k, h, o).contiguous()
+    assert torch.equal(fused_layer.heads(flat, pick, torch.zeros(k, 1, o)), fused_layer.elu(flat.clone())[..., :o])
+    with pytest.raises(ValueError, match="contiguous"):
+        fused_layer.elu(z.transpose(0, -1))
+
+
+@needs_cc
 def test_every_ann_takes_it_whole_or_for_its_heads():
     """A one-layer ANN on few inputs (the whole-layer kernel) and a deeper one
     (its last activation and the heads in the kernel): gradients within float32
