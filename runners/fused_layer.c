@@ -29,10 +29,12 @@
    within a block, GROUP rows at a time, so that the first layer's sums and
    its weight gradient run as independent chains (the same bits as one row
    at a time: each sum still takes its terms in the same order). The heads'
-   forward from a given z holds no first layer, so it takes a row at a time
-   with the row's head sums in registers. */
+   forward and backward from a given z hold no first layer, so they take a
+   row at a time (z and the membrane in memory order), the forward with the
+   row's head sums in registers, the backward with its output gradients. */
 #include <math.h>
 #include <stdint.h>
+#include <stdlib.h>
 #include <string.h>
 #if defined(__AVX2__) && defined(__FMA__)
 #include <immintrin.h>
@@ -262,12 +264,45 @@ static inline __attribute__((always_inline)) void forward_member(
     if (spikes) *spikes = count;
 }
 
+/* The heads' backward from a given pre-activation z [B, H] (PRE): dL/dz [B, H]
+   into dz and the heads' weight gradient into dW2t (zeroed by the caller). A
+   row at a time, each tile in turn, so that z, the membrane and dz stream
+   through in memory order; the row's O output gradients stay in registers,
+   and the heads' gradient partial sums of a block of ROWS rows (part,
+   [O, H]) in cache. Each sum takes its terms in the order of the blocked
+   loop (dh over the outputs; a block's partial over its rows, then added to
+   dW2t), so the bits are the same. */
+static inline __attribute__((always_inline)) void backward_heads(
+        int B, int H, const int O, const float *z, const float *W2t, const float *g, float *dz, float *dW2t,
+        const lif_t *lif, float *part) {
+    for (int n0 = 0; n0 < B; n0 += ROWS) {
+        int rows = B - n0 < ROWS ? B - n0 : ROWS;
+        memset(part, 0, sizeof(float) * O * H);
+        for (int64_t n = n0; n < n0 + rows; ++n) {
+            v8f gs[MAX_O];
+            for (int o = 0; o < O; ++o) gs[o] = splat(g[n * O + o]);
+            for (int j = 0; j < H; j += 8) {
+                v8f slope, h = activation(load8(z + n * H + j), lif, n, j, &slope, 0);
+                v8f dh = splat(0.0f);
+                for (int o = 0; o < O; ++o) {
+                    dh = fma8(gs[o], load8(W2t + (int64_t)o * H + j), dh);
+                    float *p = part + (int64_t)o * H + j;
+                    store8(p, fma8(gs[o], h, load8(p)));
+                }
+                store8(dz + n * H + j, dh * slope);
+            }
+        }
+        for (int64_t i = 0; i < (int64_t)O * H; i += 8) store8(dW2t + i, load8(dW2t + i) + load8(part + i));
+    }
+}
+
 /* One member's weight gradients from g = dL/dout [B, O], overwritten. With
    PRE (x the pre-activation z [B, H]), dW1 receives dL/dz [B, H] instead and
    db1 is unused. */
 static inline __attribute__((always_inline)) void backward_member(
         const int PRE, int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
-        const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, float *db2, const lif_t *lif) {
+        const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, float *db2, const lif_t *lif,
+        float *part) {
     v8f w1[MAX_D], w2[MAX_O], a1[MAX_D], a2[MAX_O];
     memset(dW2t, 0, sizeof(float) * O * H);
     if (!PRE) {
@@ -278,6 +313,10 @@ static inline __attribute__((always_inline)) void backward_member(
         double s = 0.0; /* B terms of one column: a double sum keeps it within float rounding of the exact sum */
         for (int n = 0; n < B; ++n) s += g[(int64_t)n * O + o];
         db2[o] = (float)s;
+    }
+    if (PRE) {
+        backward_heads(B, H, O, x, W2t, g, dW1, dW2t, lif, part);
+        return;
     }
     for (int n0 = 0; n0 < B; n0 += ROWS) {
         int rows = B - n0 < ROWS ? B - n0 : ROWS;
@@ -380,6 +419,8 @@ static inline __attribute__((always_inline)) int backward_all(
         const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, float *db2, const lif_t *lif) {
     if (D > MAX_D || O > MAX_O || H % 8 || (PRE && D)) return -1;
     int64_t x_member = (int64_t)B * (PRE ? H : D), dw1_member = PRE ? (int64_t)B * H : (int64_t)D * H;
+    float *part = 0; /* backward_heads' partial sums */
+    if (PRE && !(part = aligned_alloc(32, sizeof(float) * (size_t)O * H))) return -2;
     for (int k = 0; k < K; ++k) {
         const float *xk = x + k * x_member, *gk = g + (int64_t)k * B * O;
         const float *W1k = PRE ? 0 : W1 + (int64_t)k * D * H, *W2k = W2t + (int64_t)k * O * H;
@@ -388,10 +429,11 @@ static inline __attribute__((always_inline)) int backward_all(
         float *db1k = PRE ? 0 : db1 + (int64_t)k * H, *db2k = db2 + (int64_t)k * O;
         lif_t slot;
         const lif_t *lk = member_lif(lif, k, &slot);
-#define BACKWARD(P, DD, OO) backward_member(P, B, DD, H, OO, xk, W1k, b1k, W2k, gk, dW1k, db1k, dW2k, db2k, lk)
+#define BACKWARD(P, DD, OO) backward_member(P, B, DD, H, OO, xk, W1k, b1k, W2k, gk, dW1k, db1k, dW2k, db2k, lk, part)
         DISPATCH(BACKWARD, PRE, D, O);
 #undef BACKWARD
     }
+    free(part);
     return 0;
 }
 

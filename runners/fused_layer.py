@@ -208,6 +208,8 @@ class _Call:
         return getattr(_library(library), f"{self.name}_{direction}")
 
     def checked(self, rc: int) -> None:
+        if rc == -2:
+            raise MemoryError(f"fused_layer: no memory for the heads' gradient sums (dims {self.dims})")
         if rc:
             raise ValueError(f"fused_layer: shape outside the kernel's limits (dims {self.dims})")
 
