@@ -106,19 +106,27 @@ def layer_arms(d: int, h: int, o: int, libs: dict[str, str | None]) -> tuple[dic
 
 
 def heads_arms(h: int, o: int, libs: dict[str, str | None]) -> tuple[dict, dict]:
-    """The heads kernels' forward (ANN; SNN with the new membrane) by each library."""
+    """The heads kernels by each library: the forward (ANN; SNN with the new membrane, as a
+    rollout step) and the backward (dL/dz and the heads' gradients, as an update's)."""
     g = torch.Generator().manual_seed(h + o)
     z = torch.randn(1, ROWS, h, generator=g)
     w2 = torch.randn(1, h, o, generator=g) / h ** 0.5
     b2 = torch.randn(1, 1, o, generator=g) * 0.3
     v = torch.randn(1, ROWS, h, generator=g)
+    grad = torch.randn(1, ROWS, o, generator=g)
+    leaves = [t.clone().requires_grad_() for t in (z, w2, b2)]
     cfg = SNNConfig()
     arms, results = {}, {}
     for name, lib in libs.items():
+        ann_out = fused_layer.heads(*leaves, library=lib)
+        snn_out = fused_layer.snn_layer(leaves[0], None, None, *leaves[1:], v, cfg, library=lib)[0]
         arms[f"ANN heads forward ({name})"] = lambda lib=lib: (fused_layer.heads(z, w2, b2, library=lib),)
         arms[f"SNN heads forward ({name})"] = lambda lib=lib: fused_layer.snn_layer(
             z, None, None, w2, b2, v, cfg, need_state=True, count=True, library=lib)
-        results[name] = arms[f"ANN heads forward ({name})"]() + arms[f"SNN heads forward ({name})"]()
+        for net, out in (("ANN", ann_out), ("SNN", snn_out)):
+            arms[f"{net} heads backward ({name})"] = lambda out=out: torch.autograd.grad(
+                out, leaves, grad, retain_graph=True)
+        results[name] = tuple(t for arm in arms if arm.endswith(f"({name})") for t in arms[arm]())
     return arms, results
 
 
