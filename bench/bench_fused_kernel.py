@@ -8,6 +8,9 @@ shapes the models send them (8192 rows, a CPU chunk):
   followed by the heads kernel (``heads(baddbmm(...))``, the path a net with
   more than ``fused_layer.MAX_INPUTS`` inputs takes) and against ATen alone:
   the numbers behind ``MAX_INPUTS``;
+- the SNN's whole layer (``fused_layer.snn_layer`` with ``w1``), its membrane a
+  slice of the state as in a run: the rollout's forward (with the new
+  membrane) and the update's forward + backward;
 - the heads kernels' forward (ANN and SNN, from a given pre-activation);
 - the hidden layers' ELU (``fused_layer.elu``, forward in place and
   backward) against ATen's (``elu_`` and its ``elu_backward``);
@@ -45,6 +48,8 @@ ROWS = 8192
 LAYERS = [(4, 256, 2), (16, 256, 2), (27, 512, 9), (32, 256, 9), (60, 256, 9), (4, 2048, 2), (60, 2048, 9)]
 """(inputs, width, head outputs) of the whole layer: Cartpole's 4 inputs and 2 outputs, Ant-v4's 27
 and the Ant's 60 inputs with 9 outputs (8 action means and the value)."""
+SNN_LAYERS = [(4, 256, 2), (4, 2048, 2)]
+"""(inputs, width, head outputs) of the SNN's whole layer: Cartpole's [256] and [2048] cells."""
 HEADS = [(256, 9), (1024, 2)]
 """(width, outputs) of the heads kernels: the Ant's [256] cells, Cartpole's deep [1024] ones."""
 ELU_WIDTHS = [256, 1024]
@@ -102,6 +107,38 @@ def layer_arms(d: int, h: int, o: int, libs: dict[str, str | None]) -> tuple[dic
         results[name] = arms[f"whole layer ({name})"]()
     arms["ATen layer + heads kernel"] = both(lambda: fused_layer.heads(torch.baddbmm(b1, x, w1), w2, b2))
     arms["ATen"] = both(lambda: torch.baddbmm(b2, torch.nn.functional.elu(torch.baddbmm(b1, x, w1)), w2))
+    return arms, results
+
+
+def snn_layer_arms(d: int, h: int, o: int, libs: dict[str, str | None]) -> tuple[dict, dict]:
+    """The SNN's whole layer by each library, the membrane a slice of a state [B, H + O] (the
+    heads' membranes beside it, as the model stores them): a rollout step's forward, and an
+    update's forward + backward."""
+    g = torch.Generator().manual_seed(d * 7 + h + o)
+    x = torch.randn(1, ROWS, d, generator=g)
+    params = [(torch.randn(1, d, h, generator=g) / d ** 0.5).requires_grad_(),
+              (torch.randn(1, 1, h, generator=g) * 0.3).requires_grad_(),
+              (torch.randn(1, h, o, generator=g) / h ** 0.5).requires_grad_(),
+              (torch.randn(1, 1, o, generator=g) * 0.3).requires_grad_()]
+    v = torch.randn(1, ROWS, h + o, generator=g)[..., :h]
+    grad = torch.randn(1, ROWS, o, generator=g)
+    cfg = SNNConfig()
+
+    def rollout(lib):
+        with torch.no_grad():
+            out, v_new, count = fused_layer.snn_layer(x, *(p.detach() for p in params), v, cfg, need_state=True,
+                                                      count=True, library=lib)
+        return out, v_new, count
+
+    def update(lib):
+        out = fused_layer.snn_layer(x, *params, v, cfg, library=lib)[0]
+        return (out, *torch.autograd.grad(out, params, grad))
+
+    arms, results = {}, {}
+    for name, lib in libs.items():
+        arms[f"SNN rollout forward ({name})"] = lambda lib=lib: rollout(lib)
+        arms[f"SNN forward + backward ({name})"] = lambda lib=lib: update(lib)
+        results[name] = rollout(lib) + update(lib)
     return arms, results
 
 
@@ -194,6 +231,9 @@ def main() -> int:
             arms, results = layer_arms(d, h, o, libs)
             report(f"layer: {d} inputs, width {h}, {o} outputs", arms, results, args.reps,
                    "ATen layer + heads kernel")
+        for d, h, o in SNN_LAYERS:
+            arms, results = snn_layer_arms(d, h, o, libs)
+            report(f"SNN layer: {d} inputs, width {h}, {o} outputs", arms, results, args.reps, "")
         for h, o in HEADS:
             arms, results = heads_arms(h, o, libs)
             report(f"heads: width {h}, {o} outputs", arms, results, args.reps, "")

@@ -139,6 +139,14 @@ static inline v8f hidden(const float *xn, const v8f *w1, v8f b1, int D) {
    the multiply-adds run at the unit's rate instead of its latency. Each
    row's chain, and so its bits, is hidden()'s. */
 #define GROUP 8
+/* Up to this many inputs (Cartpole's 4) the SNN's whole layer takes a row at a time, forward
+   and backward, as the heads from a given z do: its membrane, a slice of the state with rows a
+   state's width apart, is then read in memory order instead of one tile of every row of a block
+   per pass, which the hardware cannot prefetch (at 8192 rows, widths 256 and 2048: the forward
+   2.5-2.6x and the backward 1.3-1.7x faster). The ANN reads no membrane, and its backward is
+   faster with the blocked loop's accumulators in registers; with more inputs, so is the SNN's
+   (the row groups' first layer). */
+#define ROW_INPUTS 8
 static inline __attribute__((always_inline)) void hidden_group(const float *xn, const v8f *w1, v8f b1, const int D,
                                                                 int m, v8f *z) {
     if (m < GROUP) {
@@ -216,15 +224,23 @@ static inline __attribute__((always_inline)) void forward_member(
         const float *W2t, const float *b2, float *out, v8f *acc, const lif_t *lif, float *v_new, double *spikes) {
     v8f w1[MAX_D], w2[MAX_O];
     double count = 0.0;
-    if (PRE) {
-        /* No first layer to hold in registers: a row at a time, its O head sums in registers across
-           the tiles (each takes the tiles in order, as the blocked loop below would). A spike count is
-           a sum of integers below 2^24, exact in any order. */
+    if (PRE || (lif && D <= ROW_INPUTS)) {
+        /* A row at a time, its O head sums in registers across the tiles (each takes the tiles in
+           order, as the blocked loop below would), and the row's first-layer sum for each tile by
+           hidden()'s chain with the weights from cache. A spike count is a sum of integers below
+           2^24, exact in any order. */
         for (int64_t n = 0; n < B; ++n) {
             v8f a[MAX_O], fired = splat(0.0f);
             for (int o = 0; o < O; ++o) a[o] = splat(0.0f);
+            const float *xn = x + n * D;
             for (int j = 0; j < H; j += 8) {
-                v8f v, h = activation(load8(x + n * H + j), lif, n, j, 0, &v);
+                v8f zj;
+                if (PRE) zj = load8(x + n * H + j);
+                else {
+                    zj = load8(b1 + j);
+                    for (int d = 0; d < D; ++d) zj = fma8(splat(xn[d]), load8(W1 + (int64_t)d * H + j), zj);
+                }
+                v8f v, h = activation(zj, lif, n, j, 0, &v);
                 if (v_new) store8(v_new + n * H + j, v);
                 if (spikes) fired = fired + h;
                 for (int o = 0; o < O; ++o) a[o] = fma8(h, load8(W2t + (int64_t)o * H + j), a[o]);
@@ -296,6 +312,47 @@ static inline __attribute__((always_inline)) void backward_heads(
     }
 }
 
+/* The whole layer's backward a row at a time, for few inputs (D <= ROW_INPUTS): the row's
+   inputs and output gradients in registers, the first layer's sums by hidden()'s chain with
+   the weights from cache, and the weight gradients' partial sums of a block of ROWS rows in
+   part ([D + 1 + O, H]: dW1's rows, db1, dW2t's rows), added to the gradients after the block.
+   The terms of every sum come in the blocked loop's order, so the bits are the same; the
+   membrane is read in memory order. */
+static inline __attribute__((always_inline)) void backward_rows(
+        int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
+        const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, const lif_t *lif, float *part) {
+    float *p1 = part, *pb = part + (int64_t)D * H, *p2 = pb + H;
+    for (int n0 = 0; n0 < B; n0 += ROWS) {
+        int rows = B - n0 < ROWS ? B - n0 : ROWS;
+        memset(part, 0, sizeof(float) * (size_t)(D + 1 + O) * H);
+        for (int64_t n = n0; n < n0 + rows; ++n) {
+            v8f gs[MAX_O], xs[ROW_INPUTS];
+            for (int o = 0; o < O; ++o) gs[o] = splat(g[n * O + o]);
+            for (int d = 0; d < D; ++d) xs[d] = splat(x[n * D + d]);
+            for (int j = 0; j < H; j += 8) {
+                v8f zj = load8(b1 + j);
+                for (int d = 0; d < D; ++d) zj = fma8(xs[d], load8(W1 + (int64_t)d * H + j), zj);
+                v8f slope, h = activation(zj, lif, n, j, &slope, 0);
+                v8f dh = splat(0.0f);
+                for (int o = 0; o < O; ++o) {
+                    dh = fma8(gs[o], load8(W2t + (int64_t)o * H + j), dh);
+                    float *q = p2 + (int64_t)o * H + j;
+                    store8(q, fma8(gs[o], h, load8(q)));
+                }
+                v8f dz = dh * slope;
+                store8(pb + j, load8(pb + j) + dz);
+                for (int d = 0; d < D; ++d) {
+                    float *q = p1 + (int64_t)d * H + j;
+                    store8(q, fma8(xs[d], dz, load8(q)));
+                }
+            }
+        }
+        for (int64_t i = 0; i < (int64_t)D * H; i += 8) store8(dW1 + i, load8(dW1 + i) + load8(p1 + i));
+        for (int64_t i = 0; i < H; i += 8) store8(db1 + i, load8(db1 + i) + load8(pb + i));
+        for (int64_t i = 0; i < (int64_t)O * H; i += 8) store8(dW2t + i, load8(dW2t + i) + load8(p2 + i));
+    }
+}
+
 /* One member's weight gradients from g = dL/dout [B, O], overwritten. With
    PRE (x the pre-activation z [B, H]), dW1 receives dL/dz [B, H] instead and
    db1 is unused. */
@@ -316,6 +373,10 @@ static inline __attribute__((always_inline)) void backward_member(
     }
     if (PRE) {
         backward_heads(B, H, O, x, W2t, g, dW1, dW2t, lif, part);
+        return;
+    }
+    if (lif && D <= ROW_INPUTS) {
+        backward_rows(B, D, H, O, x, W1, b1, W2t, g, dW1, db1, dW2t, lif, part);
         return;
     }
     for (int n0 = 0; n0 < B; n0 += ROWS) {
@@ -419,8 +480,9 @@ static inline __attribute__((always_inline)) int backward_all(
         const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, float *db2, const lif_t *lif) {
     if (D > MAX_D || O > MAX_O || H % 8 || (PRE && D)) return -1;
     int64_t x_member = (int64_t)B * (PRE ? H : D), dw1_member = PRE ? (int64_t)B * H : (int64_t)D * H;
-    float *part = 0; /* backward_heads' partial sums */
-    if (PRE && !(part = aligned_alloc(32, sizeof(float) * (size_t)O * H))) return -2;
+    float *part = 0; /* the partial sums of backward_heads or backward_rows */
+    size_t part_rows = PRE ? (size_t)O : lif && D <= ROW_INPUTS ? (size_t)(D + 1 + O) : 0;
+    if (part_rows && !(part = aligned_alloc(32, sizeof(float) * part_rows * H))) return -2;
     for (int k = 0; k < K; ++k) {
         const float *xk = x + k * x_member, *gk = g + (int64_t)k * B * O;
         const float *W1k = PRE ? 0 : W1 + (int64_t)k * D * H, *W2k = W2t + (int64_t)k * O * H;
