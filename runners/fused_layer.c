@@ -199,8 +199,10 @@ static inline v8f lif_tile(v8f z, v8f vp, const lif_t *c) {
 
 static inline v8f surrogate_tile(v8f u, const lif_t *c) {
     v8f au = max8(u, -u);
+    /* The step is exactly 0 or 1, so times the rounded 1 / width it is the same as divided by the
+       width, without a vector division per tile. */
     if (c->kind == RECTANGULAR)
-        return step8(splat(c->width / 2) - au) / splat(c->width);
+        return step8(splat(c->width / 2) - au) * splat(1.0f / c->width);
     float sa = sqrtf(c->width);
     return (splat(sa / 2) - splat(c->width) * au / splat(4.0f)) * step8(splat(2 / sa) - au);
 }
