@@ -58,7 +58,7 @@ QUICK: dict[str, list[str]] = {
     "bench_grid_cost.py": ["--quick"],
     "bench_roofline.py": ["--quick", "--updates", "3"],
     "bench_coschedule.py": ["--quick", "--updates", "1"],
-    "bench_fused_kernel.py": ["--reps", "9", "--against", "b4e92e1"],  # the kernel before its row groups
+    "bench_fused_kernel.py": ["--reps", "9", "--against", "f984918"],  # before the row-order SNN layer and heads backward, the hidden ELU
     "bench_update_ops.py": ["--peer", "b76ca24", "--updates", "2"],
     "bench_ant_blowups.py": ["--envs", "64", "--steps", "500"],
 }
@@ -73,7 +73,7 @@ FULL: dict[str, list[str]] = {
     # The peer is the PPO update before its op-count reductions (the same bits: tests/test_update_ops.py).
     "bench_update_ops.py": ["--peer", "b76ca24"],
     # The peer is the fused layer's kernel before its row groups and register-held head sums (the same bits).
-    "bench_fused_kernel.py": ["--against", "b4e92e1"],
+    "bench_fused_kernel.py": ["--against", "f984918"],
 }
 ORDER = list(QUICK)  # scripts run in this order, then any others by name
 TIMEOUT_QUICK, TIMEOUT_FULL = 900, 6 * 3600
