@@ -61,17 +61,18 @@ from . import c_compiler
 SOURCE = Path(__file__).with_name("fused_layer.c")
 LANES = 8
 """The kernel's vector width: H is padded to a multiple of it (zero weights add exact zeros)."""
-MAX_INPUTS = 32
+MAX_INPUTS = 8
 """The most inputs a net may have for the models to take the kernel whole.
 Its first layer is a broadcast multiply-add per input, eight rows at a time
 (fused_layer.c's hidden_group), without a matmul library's packing and
 register blocking, so its cost grows with the inputs faster than MKL's.
 The whole-layer kernel over ATen's first layer followed by the heads kernel
 (the other path), forward + backward of 8192 rows of one member
-(``python bench/bench_fused_kernel.py``, BENCHMARKS.md): width 256 at 4 /
-16 / 32 / 60 inputs 1.57x / 1.11x / 0.92x / 0.83x, width 2048 at 4 and 60
-inputs 2.26x and 0.80x, Ant-v4's 27 inputs at width 512 1.01x. So the
-Ant's 60 inputs take the heads path, and up to 32 the two are within 10%."""
+(``python bench/bench_fused_kernel.py``, BENCHMARKS.md, at 005bc44): width
+256 at 4 / 16 / 32 / 60 inputs 1.22x / 0.86x / 0.82x / 0.78x, width 2048 at
+4 and 60 inputs 1.69x and 0.89x, Ant-v4's 27 inputs at width 512 0.95x. So
+Cartpole's 4 inputs take the whole layer, and from 16 on (Ant-v4, the Ant)
+the heads path is faster."""
 
 
 def takes(obs_dim: int, layers: int, device: torch.device | str) -> bool:

@@ -179,11 +179,12 @@ class PPOConfig:
     """CPU runs: a net's last hidden activation (ELU, or one LIF tick) and the
     heads' product, forward and weight gradient, as one C kernel built with
     the system's compiler (runners/fused_layer.py). One-layer nets on at most
-    32 inputs (Cartpole's) take their whole layer in it and never write a
-    [batch, width] tensor in the update; other nets (the Ant's 60 inputs,
-    deeper nets) keep ATen's matmuls for their layers and take the last
-    activation and the heads in it, which replaces an ELU pass, its gradient
-    pass and the skinny head products. Within float32 rounding of ATen's path
+    8 inputs (Cartpole's) take their whole layer in it and never write a
+    [batch, width] tensor in the update; other nets (Ant-v4's 27 inputs, the
+    Ant's 60, deeper nets) keep ATen's matmuls for their layers and take the
+    last activation and the heads in it, which replaces an ELU pass, its
+    gradient pass and the skinny head products; a deep ANN's other hidden
+    layers take the kernel's ELU. Within float32 rounding of ATen's path
     (its own exp and summation order) but not the same bits, so off by
     default; faster per update for every cell it applies to (several times
     for Cartpole's wide single-layer cells). GPU runs, SNN settings the
