@@ -324,15 +324,13 @@ SNN_SURROGATES = {"rectangular": 0, "polynomial": 1}
 def _membrane(call: _Call, v_prev: torch.Tensor) -> tuple[torch.Tensor, int, int]:
     """The previous membrane, padded like H where needed, and its member and row strides.
 
-    Given the pre-activation, a slice of the state (rows a state's width
-    apart) is copied into rows of its own: the kernel walks the rows of a
-    block for each tile of 8 units, slower at the state's odd stride than the
-    copy costs beside the layer's matmul (Ant SNN [256]: the update 1.4x
-    faster than ATen's path with the copy, 1.2x without). The whole-layer
-    kernel reads the slice where it lies: its work per row is a few FLOPs
-    per unit, which a copy of the [B, H] membrane would outweigh (Cartpole
-    SNN [2048])."""
-    if call.hp != call.h or v_prev.stride(-1) != 1 or (call.pre and v_prev.stride(-2) != call.hp):
+    A slice of the state (rows a state's width apart) is read where it lies:
+    the heads kernels and the whole layer at up to ``MAX_INPUTS`` inputs
+    walk it a row at a time, in memory order (fused_layer.c's ROW_INPUTS),
+    where a copy into rows of its own cost the Ant SNN [256]'s heads path
+    1.19x over a rollout step and an update step. Only a width that is not
+    a multiple of the lanes, or a non-unit element stride, is copied."""
+    if call.hp != call.h or v_prev.stride(-1) != 1:
         v_prev = _padded(v_prev, call.hp)  # zero membranes in the padding lanes never spike
     return v_prev, v_prev.stride(0), v_prev.stride(1)
 
