@@ -16,10 +16,12 @@ with all seeds stacked in one job (per seed); the evaluation returns; the
 ratios; and a teacher-forced check (:func:`check_same_update`) that both
 libraries compute the same update from the same state and rollout. With
 ``--compile`` the same seeds also run ours with ``ppo.compile=true`` (the loss
-through torch.compile), a third implementation in the same interleaved runs.
+through torch.compile), a third implementation in the same interleaved runs;
+with ``--fused`` ours with ``ppo.fused_layer=true ppo.fused_loss=true`` (the C
+kernels of runners/fused_layer.py and the written-out loss), another.
 Target: ours >= 1.5x faster per update at an equal return (within 5%).
 
-    python bench/bench_skrl.py [--seeds 16] [--updates 100] [--threads 1] [--compile] [--quick] [--check-seed 1]
+    python bench/bench_skrl.py [--seeds 16] [--updates 100] [--threads 1] [--compile] [--fused] [--quick] [--check-seed 1]
 """
 from __future__ import annotations
 
@@ -104,6 +106,7 @@ def run_ours(seeds: list[int], cfg: PPOConfig) -> dict:
     env = Cartpole(seeds, cfg.envs)
     model = build_model("ann", len(seeds), env.obs_dim, env.act_dim, HIDDEN,
                         member_generators(seeds, "cpu", salt=Stream.INIT))
+    model.choose_kernels(cfg)
     agent = PPO(model, cfg, env.obs_dim, torch.device("cpu"), member_generators(seeds, "cpu", salt=Stream.ACTIONS))
     upd, total = Clock(), Clock()
     _timed(agent, "update", upd)
@@ -218,6 +221,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--compile", action="store_true",
                     help="also ours with ppo.compile=true (a third implementation in the same runs); "
                          "its first compile is timed separately and excluded")
+    ap.add_argument("--fused", action="store_true",
+                    help="also ours with ppo.fused_layer=true ppo.fused_loss=true (another implementation in the same runs)")
     ap.add_argument("--quick", action="store_true", help="2 seeds (timing ratio; returns are indicative only)")
     ap.add_argument("--check-seed", type=int, default=1, help="seed of the teacher-forced update check (-1: skip)")
     args = ap.parse_args(argv)
@@ -237,11 +242,14 @@ def quiet_skrl() -> str:
     return skrl.__version__
 
 
-def implementations(cfg: PPOConfig, compile: bool) -> dict[str, PPOConfig | None]:
+def implementations(cfg: PPOConfig, compile: bool, fused: bool = False) -> dict[str, PPOConfig | None]:
     """The implementations in run order, ours first and skrl (config None:
-    it takes ``cfg``) last; with ``compile``, ours+compile between them,
-    after its first compile, timed and printed here (excluded from the runs)."""
+    it takes ``cfg``) last; with ``fused``, ours+fused after ours; with
+    ``compile``, ours+compile before skrl, after its first compile, timed and
+    printed here (excluded from the runs)."""
     impls: dict[str, PPOConfig | None] = {"ours": cfg}
+    if fused:
+        impls["ours+fused"] = dataclasses.replace(cfg, fused_layer=True, fused_loss=True)
     if compile:
         impls["ours+compile"] = dataclasses.replace(cfg, compile=True)
         cache = Path(os.environ.get("TORCHINDUCTOR_CACHE_DIR") or Path(tempfile.gettempdir()) /
@@ -357,7 +365,7 @@ def main() -> None:
           f"skrl={skrl_version}")
     print(f"ANN {HIDDEN}, {cfg.envs} envs x {cfg.rollouts} rollouts x {cfg.updates} updates, "
           f"{cfg.learning_epochs} epochs, {cfg.mini_batches} minibatch, seeds {seeds[0]}..{seeds[-1]}\n")
-    runs = run_interleaved(implementations(cfg, args.compile), cfg, seeds)
+    runs = run_interleaved(implementations(cfg, args.compile, args.fused), cfg, seeds)
     stacked = run_stacked(seeds, cfg) if not args.no_stack and args.seeds > 1 else None
     print_summary(runs)
     print_ratios(runs, stacked, args.seeds)

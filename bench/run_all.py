@@ -54,7 +54,7 @@ QUICK: dict[str, list[str]] = {
     "bench_ant_cells.py": ["--updates", "1", "--threads", "1", "--cells", "ann:256", "snn:256"],
     "bench_numerics.py": ["--updates", "2", "--rounds", "1"],
     "bench_tracking.py": ["--members", "4", "--samples", "100", "--skip-grid"],
-    "bench_skrl.py": ["--seeds", "5", "--compile"],  # minutes; 5 seeds give the timing, not the returns
+    "bench_skrl.py": ["--seeds", "5", "--compile", "--fused"],  # minutes; 5 seeds give the timing, not the returns
     "bench_grid_cost.py": ["--quick"],
     "bench_roofline.py": ["--quick", "--updates", "3"],
     "bench_coschedule.py": ["--quick", "--updates", "1"],
@@ -64,7 +64,7 @@ QUICK: dict[str, list[str]] = {
 }
 # Options of a full run where a script's defaults are not what the report wants.
 FULL: dict[str, list[str]] = {
-    "bench_skrl.py": ["--compile"],
+    "bench_skrl.py": ["--compile", "--fused"],
     # Every update costs the same (fixed batch), so 10 timed updates per run
     # extrapolate the 100-update budget; the evaluation runs in full.
     "bench_grid_cost.py": ["--updates", "10"],

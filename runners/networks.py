@@ -147,6 +147,12 @@ class ActorCritic(MemberModel):
         self.critic = StackedLinear(members, sizes[-1], 1, gens)
         self.log_std = nn.Parameter(torch.zeros(members, act_dim))
 
+    def choose_kernels(self, ppo) -> None:
+        """Its kernel choices from the PPO settings ``ppo`` (a ``PPOConfig``):
+        ``compiled_elu``, ``reordered_head_grad`` and ``fused_layer``."""
+        self.compiled_elu, self.reordered_head_grad = ppo.compiled_elu, ppo.reordered_head_grad
+        self.fused_layer = ppo.fused_layer
+
     def heads(self, x: torch.Tensor) -> torch.Tensor:
         """Actor mean and critic value of the last hidden layer in one matmul.
 

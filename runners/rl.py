@@ -34,9 +34,8 @@ def build_agent(spec: RunSpec, env_obs_dim: int, env_act_dim: int, device: torch
     ``ppo.shuffle``, the minibatch order (stream SHUFFLE, on the CPU)."""
     model = build_model(spec.net, len(spec.member_seeds), env_obs_dim, env_act_dim, spec.topology,
                         member_generators(spec.member_seeds, "cpu", salt=Stream.INIT), spec.snn, spec.popsan).to(device)
-    if isinstance(model, ActorCritic):  # its kernel choices (runners/dense_kernels.py)
-        model.compiled_elu, model.reordered_head_grad = spec.ppo.compiled_elu, spec.ppo.reordered_head_grad
-        model.fused_layer = spec.ppo.fused_layer
+    if isinstance(model, ActorCritic):  # its kernel choices (runners/dense_kernels.py, runners/fused_layer.py)
+        model.choose_kernels(spec.ppo)
     shuffle = member_generators(spec.member_seeds, "cpu", salt=Stream.SHUFFLE) if spec.ppo.shuffle else None
     return PPO(model, spec.ppo, env_obs_dim, device, member_generators(spec.member_seeds, device, salt=Stream.ACTIONS),
                shuffle_gens=shuffle)
