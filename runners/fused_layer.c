@@ -139,14 +139,6 @@ static inline v8f hidden(const float *xn, const v8f *w1, v8f b1, int D) {
    the multiply-adds run at the unit's rate instead of its latency. Each
    row's chain, and so its bits, is hidden()'s. */
 #define GROUP 8
-/* Up to this many inputs (Cartpole's 4) the SNN's whole layer takes a row at a time, forward
-   and backward, as the heads from a given z do: its membrane, a slice of the state with rows a
-   state's width apart, is then read in memory order instead of one tile of every row of a block
-   per pass, which the hardware cannot prefetch (at 8192 rows, widths 256 and 2048: the forward
-   2.5-2.6x and the backward 1.3-1.7x faster). The ANN reads no membrane, and its backward is
-   faster with the blocked loop's accumulators in registers; with more inputs, so is the SNN's
-   (the row groups' first layer). */
-#define ROW_INPUTS 8
 static inline __attribute__((always_inline)) void hidden_group(const float *xn, const v8f *w1, v8f b1, const int D,
                                                                 int m, v8f *z) {
     if (m < GROUP) {
@@ -167,6 +159,16 @@ static inline __attribute__((always_inline)) void hidden_group(const float *xn, 
     }
     z[0] = z0; z[1] = z1; z[2] = z2; z[3] = z3; z[4] = z4; z[5] = z5; z[6] = z6; z[7] = z7;
 }
+
+/* Up to this many inputs (Cartpole's 4) the SNN's whole layer takes a row at a time, forward
+   and backward, as the heads from a given z do: its membrane, a slice of the state with rows a
+   state's width apart, is then read in memory order instead of one tile of every row of a
+   block per pass, which the hardware does not prefetch (8192 rows, widths 256 and 2048: a
+   rollout step's forward 2.2-2.8x and an update's forward + backward 1.3-1.7x faster,
+   bench_fused_kernel). The ANN reads no membrane, and its backward is faster with the blocked
+   loop's accumulators in registers; with more inputs, so is the SNN's (the row groups' first
+   layer). */
+#define ROW_INPUTS 8
 
 /* The SNN's LIF settings and extra operands; NULL for the ANN. With the
    previous membrane v_prev [K, B, H] given as data (rows v_row apart within a
