@@ -26,7 +26,7 @@ pass over the matmul's output in place, about 5x faster than ATen's
 ``expm1``-based ELU, whose cost was 11-25% of a deep cell's update
 (docs/performance.md).
 
-Several times faster per update for the wide one-layer cells, 1.4-1.8x for
+Several times faster per update for the wide one-layer cells, 1.6-1.8x for
 the Ant's one-layer ANN and SNN (bench/bench_roofline.py, "fused layer" column).
 
 Numerics: the kernel sums in its own fixed order and the ANN's ``exp`` is its
