@@ -169,6 +169,8 @@ static inline __attribute__((always_inline)) void hidden_group(const float *xn, 
    loop's accumulators in registers; with more inputs, so is the SNN's (the row groups' first
    layer). */
 #define ROW_INPUTS 8
+/* Whether a call takes the row-at-a-time loops (forward_member, backward_rows). */
+#define ROW_PATH(PRE, D, lif) ((PRE) || ((lif) && (D) <= ROW_INPUTS))
 
 /* The SNN's LIF settings and extra operands; NULL for the ANN. With the
    previous membrane v_prev [K, B, H] given as data (rows v_row apart within a
@@ -228,7 +230,7 @@ static inline __attribute__((always_inline)) void forward_member(
         const float *W2t, const float *b2, float *out, v8f *acc, const lif_t *lif, float *v_new, double *spikes) {
     v8f w1[MAX_D], w2[MAX_O];
     double count = 0.0;
-    if (PRE || (lif && D <= ROW_INPUTS)) {
+    if (ROW_PATH(PRE, D, lif)) {
         /* A row at a time, its O head sums in registers across the tiles (each takes the tiles in
            order, as the blocked loop below would), and the row's first-layer sum for each tile by
            hidden()'s chain with the weights from cache. A spike count is a sum of integers below
@@ -284,58 +286,33 @@ static inline __attribute__((always_inline)) void forward_member(
     if (spikes) *spikes = count;
 }
 
-/* The heads' backward from a given pre-activation z [B, H] (PRE): dL/dz [B, H]
-   into dz and the heads' weight gradient into dW2t (zeroed by the caller). A
-   row at a time, each tile in turn, so that z, the membrane and dz stream
-   through in memory order; the row's O output gradients stay in registers,
-   and the heads' gradient partial sums of a block of ROWS rows (part,
-   [O, H]) in cache. Each sum takes its terms in the order of the blocked
-   loop (dh over the outputs; a block's partial over its rows, then added to
-   dW2t), so the bits are the same. */
-static inline __attribute__((always_inline)) void backward_heads(
-        int B, int H, const int O, const float *z, const float *W2t, const float *g, float *dz, float *dW2t,
-        const lif_t *lif, float *part) {
-    for (int n0 = 0; n0 < B; n0 += ROWS) {
-        int rows = B - n0 < ROWS ? B - n0 : ROWS;
-        memset(part, 0, sizeof(float) * O * H);
-        for (int64_t n = n0; n < n0 + rows; ++n) {
-            v8f gs[MAX_O];
-            for (int o = 0; o < O; ++o) gs[o] = splat(g[n * O + o]);
-            for (int j = 0; j < H; j += 8) {
-                v8f slope, h = activation(load8(z + n * H + j), lif, n, j, &slope, 0);
-                v8f dh = splat(0.0f);
-                for (int o = 0; o < O; ++o) {
-                    dh = fma8(gs[o], load8(W2t + (int64_t)o * H + j), dh);
-                    float *p = part + (int64_t)o * H + j;
-                    store8(p, fma8(gs[o], h, load8(p)));
-                }
-                store8(dz + n * H + j, dh * slope);
-            }
-        }
-        for (int64_t i = 0; i < (int64_t)O * H; i += 8) store8(dW2t + i, load8(dW2t + i) + load8(part + i));
-    }
-}
-
-/* The whole layer's backward a row at a time, for few inputs (D <= ROW_INPUTS): the row's
-   inputs and output gradients in registers, the first layer's sums by hidden()'s chain with
-   the weights from cache, and the weight gradients' partial sums of a block of ROWS rows in
-   part ([D + 1 + O, H]: dW1's rows, db1, dW2t's rows), added to the gradients after the block.
-   The terms of every sum come in the blocked loop's order, so the bits are the same; the
-   membrane is read in memory order. */
+/* The backward a row at a time (ROW_PATH): the heads' from a given pre-activation (PRE: x is
+   z [B, H], and dW1 receives dL/dz [B, H]) and the SNN's whole layer at few inputs. The row's
+   inputs and output gradients stay in registers, the weights come from cache (the first
+   layer's sums by hidden()'s chain), and the weight gradients' partial sums of a block of ROWS
+   rows sit in part ([O, H] dW2t's rows, then without PRE [D, H] dW1's and [H] db1), added to
+   the gradients after the block. z, the membrane and dz stream through in memory order. Every
+   sum takes its terms in the blocked loop's order (dh over the outputs; a block's partial over
+   its rows, then added to the gradient), so the bits are the same. */
 static inline __attribute__((always_inline)) void backward_rows(
-        int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
+        const int PRE, int B, const int D, int H, const int O, const float *x, const float *W1, const float *b1,
         const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, const lif_t *lif, float *part) {
-    float *p1 = part, *pb = part + (int64_t)D * H, *p2 = pb + H;
+    float *p2 = part, *p1 = part + (int64_t)O * H, *pb = p1 + (int64_t)D * H;
+    const int64_t parts = (int64_t)(PRE ? O : O + D + 1) * H;
     for (int n0 = 0; n0 < B; n0 += ROWS) {
         int rows = B - n0 < ROWS ? B - n0 : ROWS;
-        memset(part, 0, sizeof(float) * (size_t)(D + 1 + O) * H);
+        memset(part, 0, sizeof(float) * parts);
         for (int64_t n = n0; n < n0 + rows; ++n) {
             v8f gs[MAX_O], xs[ROW_INPUTS];
             for (int o = 0; o < O; ++o) gs[o] = splat(g[n * O + o]);
             for (int d = 0; d < D; ++d) xs[d] = splat(x[n * D + d]);
             for (int j = 0; j < H; j += 8) {
-                v8f zj = load8(b1 + j);
-                for (int d = 0; d < D; ++d) zj = fma8(xs[d], load8(W1 + (int64_t)d * H + j), zj);
+                v8f zj;
+                if (PRE) zj = load8(x + n * H + j);
+                else {
+                    zj = load8(b1 + j);
+                    for (int d = 0; d < D; ++d) zj = fma8(xs[d], load8(W1 + (int64_t)d * H + j), zj);
+                }
                 v8f slope, h = activation(zj, lif, n, j, &slope, 0);
                 v8f dh = splat(0.0f);
                 for (int o = 0; o < O; ++o) {
@@ -344,6 +321,10 @@ static inline __attribute__((always_inline)) void backward_rows(
                     store8(q, fma8(gs[o], h, load8(q)));
                 }
                 v8f dz = dh * slope;
+                if (PRE) {
+                    store8(dW1 + n * H + j, dz);
+                    continue;
+                }
                 store8(pb + j, load8(pb + j) + dz);
                 for (int d = 0; d < D; ++d) {
                     float *q = p1 + (int64_t)d * H + j;
@@ -351,9 +332,10 @@ static inline __attribute__((always_inline)) void backward_rows(
                 }
             }
         }
+        for (int64_t i = 0; i < (int64_t)O * H; i += 8) store8(dW2t + i, load8(dW2t + i) + load8(p2 + i));
+        if (PRE) continue;
         for (int64_t i = 0; i < (int64_t)D * H; i += 8) store8(dW1 + i, load8(dW1 + i) + load8(p1 + i));
         for (int64_t i = 0; i < H; i += 8) store8(db1 + i, load8(db1 + i) + load8(pb + i));
-        for (int64_t i = 0; i < (int64_t)O * H; i += 8) store8(dW2t + i, load8(dW2t + i) + load8(p2 + i));
     }
 }
 
@@ -375,12 +357,8 @@ static inline __attribute__((always_inline)) void backward_member(
         for (int n = 0; n < B; ++n) s += g[(int64_t)n * O + o];
         db2[o] = (float)s;
     }
-    if (PRE) {
-        backward_heads(B, H, O, x, W2t, g, dW1, dW2t, lif, part);
-        return;
-    }
-    if (lif && D <= ROW_INPUTS) {
-        backward_rows(B, D, H, O, x, W1, b1, W2t, g, dW1, db1, dW2t, lif, part);
+    if (ROW_PATH(PRE, D, lif)) {
+        backward_rows(PRE, B, D, H, O, x, W1, b1, W2t, g, dW1, db1, dW2t, lif, part);
         return;
     }
     for (int n0 = 0; n0 < B; n0 += ROWS) {
@@ -388,15 +366,12 @@ static inline __attribute__((always_inline)) void backward_member(
         for (int j = 0; j < H; j += 8) {
             for (int d = 0; d < D; ++d) { w1[d] = load8(W1 + (int64_t)d * H + j); a1[d] = splat(0.0f); }
             for (int o = 0; o < O; ++o) { w2[o] = load8(W2t + (int64_t)o * H + j); a2[o] = splat(0.0f); }
-            v8f bj = PRE ? splat(0.0f) : load8(b1 + j), ab = splat(0.0f);
+            v8f bj = load8(b1 + j), ab = splat(0.0f);
             for (int r0 = 0; r0 < rows; r0 += GROUP) {
                 int m = rows - r0 < GROUP ? rows - r0 : GROUP;
                 const float *xg = x + (n0 + r0) * (int64_t)D;
                 v8f zs[GROUP], dzs[GROUP];
-                if (PRE)
-                    for (int i = 0; i < m; ++i) zs[i] = load8(x + (n0 + r0 + i) * (int64_t)H + j);
-                else
-                    hidden_group(xg, w1, bj, D, m, zs);
+                hidden_group(xg, w1, bj, D, m, zs);
                 for (int i = 0; i < m; ++i) {
                     int64_t n = n0 + r0 + i;
                     const float *gn = g + n * O;
@@ -407,25 +382,20 @@ static inline __attribute__((always_inline)) void backward_member(
                         a2[o] = fma8(splat(gn[o]), h, a2[o]);
                     }
                     v8f dz = dh * slope;
-                    if (PRE) {
-                        store8(dW1 + n * H + j, dz);
-                        continue;
-                    }
                     ab = ab + dz;
                     dzs[i] = dz;
                 }
                 /* dW1's tile: each input's accumulator takes the group's rows in row order, as one row at a
                    time would, but is loaded and stored once per group. */
-                if (!PRE)
-                    for (int d = 0; d < D; ++d) {
-                        v8f a = a1[d];
-                        for (int i = 0; i < m; ++i) a = fma8(splat(xg[(int64_t)i * D + d]), dzs[i], a);
-                        a1[d] = a;
-                    }
+                for (int d = 0; d < D; ++d) {
+                    v8f a = a1[d];
+                    for (int i = 0; i < m; ++i) a = fma8(splat(xg[(int64_t)i * D + d]), dzs[i], a);
+                    a1[d] = a;
+                }
             }
             for (int d = 0; d < D; ++d) store8(dW1 + (int64_t)d * H + j, load8(dW1 + (int64_t)d * H + j) + a1[d]);
             for (int o = 0; o < O; ++o) store8(dW2t + (int64_t)o * H + j, load8(dW2t + (int64_t)o * H + j) + a2[o]);
-            if (!PRE) store8(db1 + j, load8(db1 + j) + ab);
+            store8(db1 + j, load8(db1 + j) + ab);
         }
     }
 }
@@ -484,8 +454,8 @@ static inline __attribute__((always_inline)) int backward_all(
         const float *W2t, const float *g, float *dW1, float *db1, float *dW2t, float *db2, const lif_t *lif) {
     if (D > MAX_D || O > MAX_O || H % 8 || (PRE && D)) return -1;
     int64_t x_member = (int64_t)B * (PRE ? H : D), dw1_member = PRE ? (int64_t)B * H : (int64_t)D * H;
-    float *part = 0; /* the partial sums of backward_heads or backward_rows */
-    size_t part_rows = PRE ? (size_t)O : lif && D <= ROW_INPUTS ? (size_t)(D + 1 + O) : 0;
+    float *part = 0; /* backward_rows' partial sums */
+    size_t part_rows = !ROW_PATH(PRE, D, lif) ? 0 : PRE ? (size_t)O : (size_t)(O + D + 1);
     if (part_rows && !(part = aligned_alloc(32, sizeof(float) * part_rows * H))) return -2;
     for (int k = 0; k < K; ++k) {
         const float *xk = x + k * x_member, *gk = g + (int64_t)k * B * O;
