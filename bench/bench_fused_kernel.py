@@ -12,6 +12,8 @@ shapes the models send them (8192 rows, a CPU chunk):
   slice of the state as in a run: the rollout's forward (with the new
   membrane) and the update's forward + backward;
 - the heads kernels' forward (ANN and SNN, from a given pre-activation);
+- the SNN heads' membrane, a slice of the state read in place against
+  copied into rows of its own first;
 - the hidden layers' ELU (``fused_layer.elu``, forward in place and
   backward) against ATen's (``elu_`` and its ``elu_backward``);
 - with ``--against REV``, every one of them also with the kernel source at
@@ -167,6 +169,35 @@ def heads_arms(h: int, o: int, libs: dict[str, str | None]) -> tuple[dict, dict]
     return arms, results
 
 
+def membrane_arms(h: int, o: int) -> tuple[dict, dict]:
+    """The SNN heads kernel on a membrane that is a slice of the state [B, H + O] (as a model
+    stores it), read in place, against the same with the slice copied into rows of its own
+    first (what fused_layer did before its kernels walked rows in memory order): a rollout
+    step's forward and an update's forward + backward."""
+    g = torch.Generator().manual_seed(h + o + 1)
+    z = torch.randn(1, ROWS, h, generator=g)
+    leaves = [z.clone().requires_grad_(), (torch.randn(1, h, o, generator=g) / h ** 0.5).requires_grad_(),
+              (torch.randn(1, 1, o, generator=g) * 0.3).requires_grad_()]
+    state = torch.randn(1, ROWS, h + o, generator=g)
+    grad = torch.randn(1, ROWS, o, generator=g)
+    cfg = SNNConfig()
+
+    def step(membrane):
+        def run():
+            v = membrane()
+            with torch.no_grad():
+                rollout = fused_layer.snn_layer(z, None, None, *(t.detach() for t in leaves[1:]), v, cfg,
+                                                need_state=True, count=True)
+            out = fused_layer.snn_layer(leaves[0], None, None, *leaves[1:], v, cfg)[0]
+            return (*rollout, out, *torch.autograd.grad(out, leaves, grad))
+        return run
+
+    arms = {"membrane slice in place": step(lambda: state[..., :h]),
+            "membrane copied first": step(lambda: state[..., :h].contiguous())}
+    results = {name: arm() for name, arm in arms.items()}
+    return arms, results
+
+
 def elu_arms(h: int, libs: dict[str, str | None]) -> tuple[dict, dict]:
     """A hidden layer's ELU, forward (in place on a fresh copy, as on a matmul's output) and
     backward, by each library and by ATen."""
@@ -237,6 +268,15 @@ def main() -> int:
         for h, o in HEADS:
             arms, results = heads_arms(h, o, libs)
             report(f"heads: width {h}, {o} outputs", arms, results, args.reps, "")
+        arms, results = membrane_arms(256, 9)
+        best = fastest(arms, args.reps)
+        print("\nSNN heads: width 256, 9 outputs, a rollout step and an update step")
+        for k, t in best.items():
+            print(f"  {k:34s} {t * 1e3:8.2f} ms")
+        same = all(torch.equal(a, b) for a, b in zip(*results.values()))
+        print(f"ratio SNN heads, membrane slice in place over copied first: "
+              f"{best['membrane copied first'] / best['membrane slice in place']:.2f}x, "
+              f"{'the same bits' if same else 'OTHER BITS'}")
         for h in ELU_WIDTHS:
             arms, results = elu_arms(h, libs)
             report(f"hidden ELU: width {h}, forward + backward", arms, results, args.reps, "")
