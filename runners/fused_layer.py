@@ -328,7 +328,7 @@ def _membrane(call: _Call, v_prev: torch.Tensor) -> tuple[torch.Tensor, int, int
     the heads kernels and the whole layer at up to ``MAX_INPUTS`` inputs
     walk it a row at a time, in memory order (fused_layer.c's ROW_INPUTS),
     where a copy into rows of its own first made a rollout step and an
-    update step of the Ant SNN [256]'s heads 1.16x slower
+    update step of the Ant SNN [256]'s heads 1.11-1.16x slower
     (``python bench/bench_fused_kernel.py``, "membrane"). Only a width that is not
     a multiple of the lanes, or a non-unit element stride, is copied."""
     if call.hp != call.h or v_prev.stride(-1) != 1:
