@@ -36,6 +36,14 @@ at conf/ppo/ant.yaml's), one member, one thread:
   inputs), and that with ``ppo.fused_loss`` (the PPO loss as one autograd
   node, runners/ppo_loss.py: fewer ops per optimizer step), with each peer's
   measured/floor.
+- **The activation bound**: what the floor leaves out and no kernel can
+  skip, the hidden activations of every forward pass (the rollout, the
+  last-value pass, each epoch): the ANN's ELU at the fused kernel's own
+  ``exp`` (cache-resident, so its arithmetic alone), the SNN's membrane read
+  and written at a rollout step and read at each epoch, at this thread's
+  streaming rates; all measured in this run. (floor + term) / floor is the
+  lowest measured/floor a kernel computing the activation to float
+  accuracy can reach, per cell and for the grid.
 - **The allocator.** Every column keeps freed memory, as a sweep's job does
   (``executor.keep_freed_memory``, runners/memory.py), so "measured" is what a
   sweep gets. With ``SWEEP_KEEP_FREED_MEMORY=0`` the columns use glibc's
@@ -80,7 +88,7 @@ from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
 
 from bench.bench_ant_cells import CELLS as ANT_CELLS, matmul_rate, physics_rate  # noqa: E402
 from bench.common import machine_line, op_counter, ppo_overrides, set_threads  # noqa: E402
-from runners import lif_kernel  # noqa: E402
+from runners import fused_layer, lif_kernel  # noqa: E402
 from runners.memory import KEEP_ENV, keep_freed_memory  # noqa: E402
 from runners.ppo import EpisodeTracker  # noqa: E402
 from runners.rl import build_agent  # noqa: E402
@@ -129,6 +137,44 @@ def flops(task: str, topology: list[int], ppo: dict) -> dict[str, float]:
     per_sample_train = 2 * weights + 2 * weights + 2 * (weights - first)
     return {"rollout": 2 * weights * samples,
             "update": 2 * weights * ppo["envs"] + ppo["learning_epochs"] * samples * per_sample_train}
+
+
+def activations(topology: list[int], ppo: dict) -> dict[str, float]:
+    """Hidden units one update evaluates (one member): every forward pass's
+    sum of widths per sample, the rollout's T x N steps with the update's
+    last-value pass (N), and the update's epochs x T x N samples."""
+    samples, units = ppo["rollouts"] * ppo["envs"], sum(topology)
+    return {"rollout": (samples + ppo["envs"]) * units, "update": ppo["learning_epochs"] * samples * units}
+
+
+def elu_cost(repeats: int = 7, rows: int = 64, width: int = 1024) -> float:
+    """Seconds per element of the fused kernel's ELU forward (runners/fused_layer.c's own exp), on a
+    cache-resident [rows, width] block, best of ``repeats``: what computing it costs, without memory."""
+    from runners import fused_layer
+
+    x = torch.randn(rows, width)
+    calls = max(1, 2_000_000 // x.numel())
+    best = float("inf")
+    for _ in range(repeats):
+        c0 = time.process_time()
+        for _ in range(calls):
+            fused_layer.elu(x)  # in place: after the first call x >= -1, and every lane takes the exp anyway
+        best = min(best, (time.process_time() - c0) / calls)
+    return best / x.numel()
+
+
+def stream_rates(elements: int = 16 << 20, repeats: int = 9) -> tuple[float, float]:
+    """Bytes per CPU-second one thread streams here: (read + write, as a copy; read only, as a sum), best of ``repeats``."""
+    x, y = torch.randn(elements), torch.empty(elements)
+    copy = read = float("inf")
+    for _ in range(repeats):
+        c0 = time.process_time()
+        y.copy_(x)
+        c1 = time.process_time()
+        x.sum()
+        c2 = time.process_time()
+        copy, read = min(copy, c1 - c0), min(read, c2 - c1)
+    return 8 * elements / copy, 4 * elements / read
 
 
 def spec_of(cell: str, ppo_extra: dict | None = None, snn: dict | None = None) -> RunSpec:
@@ -487,8 +533,60 @@ def main() -> int:
         print(f"ratio measured/floor with {name}, {label(cell)}: {ratio:.2f}x, goal {goal}x "
               f"{'met' if ratio <= goal else 'NOT met'} (the default's env time; rollout + update "
               f"{whole:.2f}x faster than the default)")
+    if fused_layer.available():
+        activation_bound(measured_cells, all_cart, floor, results, peer_ratios, ledger, cart_ppo, ant_ppo)
     print(f"load(1m) at end: {os.getloadavg()[0]:.2f}")
     return 0
+
+
+def activation_bound(measured_cells, all_cart, floor, results, peer_ratios, ledger, cart_ppo, ant_ppo) -> None:
+    """What the goal's floor leaves out and every kernel must still do: the hidden activations.
+
+    Per hidden unit and forward pass, the ANN's ELU at the fused kernel's own
+    exp (cache-resident: its arithmetic, no memory), and the SNN's membrane,
+    read and written at each rollout step and read again at each epoch, at
+    this thread's streaming rates. ``(floor + term) / floor`` is then the
+    lowest measured/floor any kernel computing them can reach."""
+    elu_s = elu_cost()
+    copy_rate, read_rate = stream_rates()
+
+    def term(cell: str) -> float:
+        task, net, topo = parse(cell)
+        a = activations(topo, cart_ppo if task == "cartpole" else ant_ppo)
+        if net == "ann":
+            return (a["rollout"] + a["update"]) * elu_s
+        return 8 * a["rollout"] / copy_rate + 4 * a["update"] / read_rate
+
+    print(f"\nThe activation bound: the floor leaves out the hidden activations, which any kernel still computes "
+          f"at every forward pass: the ANN's ELU at the fused kernel's own exp ({elu_s * 1e9:.2f} ns per element, "
+          f"cache-resident, this run), the SNN's membrane read and written at each rollout step and read at each "
+          f"epoch ({copy_rate / 1e9:.1f} GB/s read + write, {read_rate / 1e9:.1f} GB/s read, one thread, this run). "
+          f"The lowest measured/floor a kernel can reach is (floor + term) / floor.\n")
+    best_peer: dict[str, float] = {}
+    for name, cell, ratio, _ in peer_ratios:
+        best_peer[cell] = min(best_peer.get(cell, float("inf")), ratio * floor(cell)["total"])
+    print("| cell | floor ms | activation term ms | lowest reachable measured / floor | measured / (floor + term) "
+          "| best setting: measured / (floor + term) |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for cell in measured_cells:
+        fl, t = floor(cell)["total"], term(cell)
+        peer = f"{best_peer[cell] / (fl + t):.2f}x" if cell in best_peer else "-"
+        print(f"| {label(cell)} | {1e3 * fl:.0f} | {1e3 * t:.0f} | {(fl + t) / fl:.2f}x | "
+              f"{results[cell]['total'] / (fl + t):.2f}x | {peer} |")
+    bound = sorted((((floor(c)["total"] + term(c)) / floor(c)["total"]), c) for c in all_cart)
+    out = [(r, c) for r, c in bound if r > GOAL_CELL]
+    print(f"\nratio lowest reachable measured/floor above the goal {GOAL_CELL}x: {len(out)} of {len(bound)} Cartpole "
+          f"cells, up to {bound[-1][0]:.2f}x ({label(bound[-1][1])})"
+          + (f"; {', '.join(f'{label(c)} {r:.2f}x' for r, c in reversed(out[-6:]))}" if out else ""))
+    if ledger:
+        updates = cart_ppo["updates"]
+        cells = [c for c in all_cart if c in ledger]
+        floors = sum(SEEDS_PER_CELL * updates * floor(c)["total"] for c in cells)
+        terms = sum(SEEDS_PER_CELL * updates * term(c) for c in cells)
+        best = sum(SEEDS_PER_CELL * ledger[c][1] for c in cells)
+        print(f"grid with the activation term: floors {floors / 3600:.2f} CPU-h + term {terms / 3600:.2f} CPU-h; "
+              f"ledger best / (floor + term) {best / (floors + terms):.2f}x, the grid's lowest reachable "
+              f"{(floors + terms) / floors:.2f}x of its floor (goal {GOAL_GRID}x)")
 
 
 def matmul_rate_wide(n: int = 1024, repeats: int = 3) -> float:
