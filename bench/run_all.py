@@ -61,6 +61,7 @@ QUICK: dict[str, list[str]] = {
     "bench_fused_kernel.py": ["--reps", "9", "--against", "f984918"],  # before the row-order SNN layer and heads backward, the hidden ELU
     "bench_update_ops.py": ["--peer", "b76ca24", "--updates", "2"],
     "bench_ant_blowups.py": ["--envs", "64", "--steps", "500"],
+    "bench_compiled_step.py": ["--reps", "3"],
 }
 # Options of a full run where a script's defaults are not what the report wants.
 FULL: dict[str, list[str]] = {
