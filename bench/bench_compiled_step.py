@@ -16,7 +16,7 @@ clipped value loss (scale 2), the gradient-norm clip and Adam:
 
 Both start from the same weights and take the same 8 steps; the script checks
 that they end within float32 rounding of each other (it stops if not), then
-prints CPU ms per update (8 steps, best of ``--reps``), and the compile's CPU
+prints CPU ms per update (8 steps, best of ``--reps``, the two arms interleaved), and the compile's CPU
 seconds in a fresh process, first with an empty inductor cache (cold) and
 again with the cache that run left (warm), with the updates after which the
 compile pays for itself. This is the standalone step, not runners/ppo.py's
@@ -47,7 +47,7 @@ import torch  # noqa: E402
 import torch.nn.functional as F  # noqa: E402
 from torch.func import grad_and_value  # noqa: E402
 
-from bench.common import machine_line, set_threads  # noqa: E402
+from bench.common import fastest, machine_line, set_threads  # noqa: E402
 
 SAMPLES, OBS, STEPS = 8192, 4, 8
 LR, BETAS, EPS, MAX_NORM = 3e-4, (0.9, 0.999), 1e-8, 1.0
@@ -120,16 +120,6 @@ def run_eager(width: int, data) -> dict[str, torch.Tensor]:
     return {k: x.detach() for k, x in p.items()}
 
 
-def best_cpu_ms(fn, reps: int) -> float:
-    fn()  # warm-up
-    best = float("inf")
-    for _ in range(reps):
-        c0 = time.process_time()
-        fn()
-        best = min(best, time.process_time() - c0)
-    return 1e3 * best
-
-
 def child(width: int) -> None:
     """In a fresh process: CPU-seconds of the compile and first update, as JSON."""
     set_threads(1)
@@ -174,8 +164,9 @@ def main() -> int:
         if worst > 1e-4:
             print(f"check failed: ANN [{width}] compiled and eager steps differ by {worst:.2e} of the weights' scale")
             return 1
-        eager = best_cpu_ms(lambda: run_eager(width, data), args.reps)
-        comp = best_cpu_ms(lambda: run_functional(compiled, width, data), args.reps)
+        best = fastest({"eager": lambda: run_eager(width, data),
+                        "compiled": lambda: run_functional(compiled, width, data)}, args.reps)
+        eager, comp = 1e3 * best["eager"], 1e3 * best["compiled"]
         with tempfile.TemporaryDirectory() as cache:
             cold, warm = compile_seconds(width, cache), compile_seconds(width, cache)
         saved = (eager - comp) / 1e3

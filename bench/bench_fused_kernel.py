@@ -32,7 +32,6 @@ import ctypes
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -40,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import runners  # noqa: E402,F401  (pins the numerics before torch loads)
 import torch  # noqa: E402
 
-from bench.common import machine_line, set_threads  # noqa: E402
+from bench.common import fastest, machine_line, set_threads  # noqa: E402
 from runners import fused_layer  # noqa: E402
 from runners.memory import keep_freed_memory  # noqa: E402
 from runners.spec import SNNConfig  # noqa: E402
@@ -70,19 +69,6 @@ def build_at(rev: str, folder: Path) -> str:
         return str(fused_layer.build(folder=folder))
     finally:
         fused_layer.SOURCE = saved
-
-
-def fastest(arms: dict, reps: int) -> dict[str, float]:
-    """Minimum CPU seconds of each arm over ``reps`` interleaved calls."""
-    best = {k: float("inf") for k in arms}
-    for f in arms.values():
-        f()
-    for _ in range(reps):
-        for k, f in arms.items():
-            c = time.process_time()
-            f()
-            best[k] = min(best[k], time.process_time() - c)
-    return best
 
 
 def layer_arms(d: int, h: int, o: int, libs: dict[str, str | None]) -> tuple[dict, dict]:
@@ -239,6 +225,11 @@ def report(title: str, arms: dict, results: dict, reps: int, base: str) -> None:
               f"{best['ATen'] / whole:.2f}x")
     if "ELU (ATen)" in best:
         print(f"ratio {title}, kernel over ATen: {best['ELU (ATen)'] / best['ELU (kernel, this tree)']:.2f}x")
+    if "membrane copied first" in best:
+        same = all(torch.equal(a, b) for a, b in zip(*results.values()))
+        print(f"ratio SNN heads, membrane slice in place over copied first: "
+              f"{best['membrane copied first'] / best['membrane slice in place']:.2f}x, "
+              f"{'the same bits' if same else 'OTHER BITS'}")
 
 
 def main() -> int:
@@ -269,14 +260,7 @@ def main() -> int:
             arms, results = heads_arms(h, o, libs)
             report(f"heads: width {h}, {o} outputs", arms, results, args.reps, "")
         arms, results = membrane_arms(256, 9)
-        best = fastest(arms, args.reps)
-        print("\nSNN heads: width 256, 9 outputs, a rollout step and an update step")
-        for k, t in best.items():
-            print(f"  {k:34s} {t * 1e3:8.2f} ms")
-        same = all(torch.equal(a, b) for a, b in zip(*results.values()))
-        print(f"ratio SNN heads, membrane slice in place over copied first: "
-              f"{best['membrane copied first'] / best['membrane slice in place']:.2f}x, "
-              f"{'the same bits' if same else 'OTHER BITS'}")
+        report("SNN heads: width 256, 9 outputs, a rollout step and an update step", arms, results, args.reps, "")
         for h in ELU_WIDTHS:
             arms, results = elu_arms(h, libs)
             report(f"hidden ELU: width {h}, forward + backward", arms, results, args.reps, "")

@@ -150,8 +150,6 @@ def activations(topology: list[int], ppo: dict) -> dict[str, float]:
 def elu_cost(repeats: int = 7, rows: int = 64, width: int = 1024) -> float:
     """Seconds per element of the fused kernel's ELU forward (runners/fused_layer.c's own exp), on a
     cache-resident [rows, width] block, best of ``repeats``: what computing it costs, without memory."""
-    from runners import fused_layer
-
     x = torch.randn(rows, width)
     calls = max(1, 2_000_000 // x.numel())
     best = float("inf")
@@ -562,18 +560,19 @@ def activation_bound(measured_cells, all_cart, floor, results, peer_ratios, ledg
           f"cache-resident, this run), the SNN's membrane read and written at each rollout step and read at each "
           f"epoch ({copy_rate / 1e9:.1f} GB/s read + write, {read_rate / 1e9:.1f} GB/s read, one thread, this run). "
           f"The lowest measured/floor a kernel can reach is (floor + term) / floor.\n")
+    parts = {c: (floor(c)["total"], term(c)) for c in dict.fromkeys([*measured_cells, *all_cart])}  # (floor, term)
     best_peer: dict[str, float] = {}
     for name, cell, ratio, _ in peer_ratios:
-        best_peer[cell] = min(best_peer.get(cell, float("inf")), ratio * floor(cell)["total"])
+        best_peer[cell] = min(best_peer.get(cell, float("inf")), ratio * parts[cell][0])
     print("| cell | floor ms | activation term ms | lowest reachable measured / floor | measured / (floor + term) "
           "| best setting: measured / (floor + term) |")
     print("|---|---:|---:|---:|---:|---:|")
     for cell in measured_cells:
-        fl, t = floor(cell)["total"], term(cell)
+        fl, t = parts[cell]
         peer = f"{best_peer[cell] / (fl + t):.2f}x" if cell in best_peer else "-"
         print(f"| {label(cell)} | {1e3 * fl:.0f} | {1e3 * t:.0f} | {(fl + t) / fl:.2f}x | "
               f"{results[cell]['total'] / (fl + t):.2f}x | {peer} |")
-    bound = sorted((((floor(c)["total"] + term(c)) / floor(c)["total"]), c) for c in all_cart)
+    bound = sorted(((fl + t) / fl, c) for c, (fl, t) in parts.items() if c in all_cart)
     out = [(r, c) for r, c in bound if r > GOAL_CELL]
     print(f"\nratio lowest reachable measured/floor above the goal {GOAL_CELL}x: {len(out)} of {len(bound)} Cartpole "
           f"cells, up to {bound[-1][0]:.2f}x ({label(bound[-1][1])})"
@@ -581,8 +580,8 @@ def activation_bound(measured_cells, all_cart, floor, results, peer_ratios, ledg
     if ledger:
         updates = cart_ppo["updates"]
         cells = [c for c in all_cart if c in ledger]
-        floors = sum(SEEDS_PER_CELL * updates * floor(c)["total"] for c in cells)
-        terms = sum(SEEDS_PER_CELL * updates * term(c) for c in cells)
+        floors = sum(SEEDS_PER_CELL * updates * parts[c][0] for c in cells)
+        terms = sum(SEEDS_PER_CELL * updates * parts[c][1] for c in cells)
         best = sum(SEEDS_PER_CELL * ledger[c][1] for c in cells)
         print(f"grid with the activation term: floors {floors / 3600:.2f} CPU-h + term {terms / 3600:.2f} CPU-h; "
               f"ledger best / (floor + term) {best / (floors + terms):.2f}x, the grid's lowest reachable "

@@ -1,5 +1,6 @@
 """What every benchmark prints with its numbers: the machine, the threads and
-the load it ran under (timings on shared cores are only comparable within one run)."""
+the load it ran under (timings on shared cores are only comparable within one run),
+and the interleaved timing that makes arms of one run comparable."""
 from __future__ import annotations
 
 import os
@@ -56,3 +57,17 @@ def ppo_overrides(ap, items: list[str], flag: str) -> dict:
             ap.exit(2, f"{flag}: '{item}'; allowed: KEY=VALUE with KEY a ppo setting (runners/spec.py PPOConfig)\n")
         out[key] = yaml.safe_load(value)
     return out
+
+
+def fastest(arms: dict, reps: int) -> dict[str, float]:
+    """Minimum CPU seconds of each arm (a call with no arguments) over ``reps`` calls after one
+    warm-up call each, the arms interleaved so that a change of load falls on all of them alike."""
+    best = {k: float("inf") for k in arms}
+    for f in arms.values():
+        f()
+    for _ in range(reps):
+        for k, f in arms.items():
+            c = time.process_time()
+            f()
+            best[k] = min(best[k], time.process_time() - c)
+    return best
